@@ -1,0 +1,270 @@
+"""The truck's physical parameters: one table, one validated set.
+
+Every consumer of parameters -- the models, ``config/truck.yaml``, the command
+line's ``--set NAME=VALUE`` and the ROS node's parameter descriptors -- is
+built from :data:`PARAMETER_TABLE`, so a name, unit, default or allowed range
+is written down exactly once.
+
+Defaults are Appendix A of Lee & Cheng.  ``C_px`` and ``C_py`` (primary yaw and
+lateral damping) are not given there; they default to 0 (see ``docs/model.md``).
+All values are SI.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Iterable, Mapping
+
+__all__ = [
+    "ParameterSpec",
+    "PARAMETER_TABLE",
+    "PARAMETER_NAMES",
+    "ParameterError",
+    "TruckParameters",
+    "parse_assignment",
+    "load_yaml",
+    "dump_yaml",
+]
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One row of the parameter table.
+
+    Attributes
+    ----------
+    name : str
+        Name in the paper's nomenclature (``K_px``, ``f_11``, ...).
+    unit : str
+        SI unit.
+    default : float
+        Appendix A value.
+    lower : float
+        Smallest allowed value.
+    lower_inclusive : bool
+        ``False`` where the value must be strictly greater than ``lower``.
+    upper : float
+        Largest allowed value (generous; it catches unit slips such as
+        kN for N or mm for m).
+    kind : str
+        mass, inertia, length, creep, load, stiffness, damping, geometry.
+    description : str
+        What the paper's nomenclature says it is.
+    """
+
+    name: str
+    unit: str
+    default: float
+    lower: float
+    lower_inclusive: bool
+    upper: float
+    kind: str
+    description: str
+
+    @property
+    def range_text(self) -> str:
+        left = "[" if self.lower_inclusive else "("
+        return f"{left}{self.lower:g}, {self.upper:g}] {self.unit}"
+
+    def check(self, value: Any) -> float:
+        """Return ``value`` as a float or raise :class:`ParameterError`."""
+        if isinstance(value, bool):
+            raise ParameterError(f"{self.name}: expected a number in {self.range_text}, got {value!r}")
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"{self.name}: expected a number in {self.range_text}, got {value!r}"
+            ) from None
+        if not math.isfinite(x):
+            raise ParameterError(f"{self.name}: must be finite, allowed {self.range_text}, got {x!r}")
+        below = x < self.lower if self.lower_inclusive else x <= self.lower
+        if below or x > self.upper:
+            raise ParameterError(f"{self.name}={x:g} is out of range: allowed {self.range_text}")
+        return x
+
+
+class ParameterError(ValueError):
+    """A parameter name or value that the model cannot accept."""
+
+
+def _positive(name, unit, default, upper, kind, description):
+    return ParameterSpec(name, unit, default, 0.0, False, upper, kind, description)
+
+
+def _non_negative(name, unit, default, upper, kind, description):
+    return ParameterSpec(name, unit, default, 0.0, True, upper, kind, description)
+
+
+#: The table, in the order of the paper's Appendix A.
+PARAMETER_TABLE: tuple[ParameterSpec, ...] = (
+    _positive("m_w", "kg", 1117.9, 1e5, "mass", "wheelset mass"),
+    _positive("m_t", "kg", 350.26, 1e5, "mass", "truck (bogie) frame mass"),
+    _positive("I_wx", "kg m^2", 608.1, 1e5, "inertia", "roll moment of inertia of the wheelset"),
+    _positive("I_wy", "kg m^2", 72.0, 1e5, "inertia", "spin moment of inertia of the wheelset"),
+    _positive("I_wz", "kg m^2", 608.1, 1e5, "inertia", "yaw moment of inertia of the wheelset"),
+    _positive("I_tz", "kg m^2", 105.2, 1e5, "inertia", "yaw moment of inertia of the truck frame"),
+    _positive("r_0", "m", 0.43, 5.0, "length", "nominal wheel rolling radius"),
+    _positive("a", "m", 0.7175, 5.0, "length", "half of the track gauge"),
+    ParameterSpec("conicity", "1", 0.05, 0.0, False, 1.0, "geometry", "wheel conicity lambda"),
+    _positive("b_1", "m", 1.0, 10.0, "length",
+              "half of the primary longitudinal/vertical spring and damping arm"),
+    _positive("b_2", "m", 1.18, 10.0, "length", "half of the secondary longitudinal spring arm"),
+    _positive("b_3", "m", 1.4, 10.0, "length", "half of the secondary longitudinal damping arm"),
+    _positive("L_1", "m", 1.28, 10.0, "length", "half of the primary lateral spring arm"),
+    _positive("L_2", "m", 1.5, 10.0, "length", "half of the primary lateral damping arm"),
+    _positive("h_T", "m", 0.47, 10.0, "length",
+              "vertical distance from the wheelset centre of gravity to the secondary suspension"),
+    _non_negative("K_px", "N/m", 9e5, 1e12, "stiffness", "longitudinal stiffness of the primary suspension"),
+    _non_negative("K_py", "N/m", 3.9e5, 1e12, "stiffness", "lateral stiffness of the primary suspension"),
+    _non_negative("K_pz", "N/m", 4.32e5, 1e12, "stiffness", "vertical stiffness of the primary suspension"),
+    _non_negative("C_px", "N s/m", 0.0, 1e10, "damping",
+                  "longitudinal (yaw) damping of the primary suspension (not in Appendix A)"),
+    _non_negative("C_py", "N s/m", 0.0, 1e10, "damping",
+                  "lateral damping of the primary suspension (not in Appendix A)"),
+    _non_negative("C_pz", "N s/m", 3e4, 1e10, "damping", "vertical damping of the primary suspension"),
+    _non_negative("K_sx", "N/m", 4.5e3, 1e12, "stiffness", "longitudinal stiffness of the secondary suspension"),
+    _non_negative("K_sy", "N/m", 4.5e3, 1e12, "stiffness", "lateral stiffness of the secondary suspension"),
+    _non_negative("C_sx", "N s/m", 9e4, 1e10, "damping", "longitudinal damping of the secondary suspension"),
+    _non_negative("C_sy", "N s/m", 1.8e3, 1e10, "damping", "lateral damping of the secondary suspension"),
+    _non_negative("K_r", "N/m", 1.617e7, 1e12, "stiffness", "lateral rail stiffness (flange contact)"),
+    _positive("delta", "m", 0.00923, 0.1, "length", "flange clearance between wheel and rail"),
+    _positive("h_f", "m", 0.030, 0.2, "length", "wheel flange height"),
+    _positive("f_11", "N", 2.212e6, 1e9, "creep", "lateral creep force coefficient"),
+    _positive("f_12", "N m^2", 3120.0, 1e9, "creep", "lateral/spin creep force coefficient"),
+    _positive("f_22", "N", 16.0, 1e9, "creep", "spin creep force coefficient"),
+    _positive("f_33", "N", 2.563e6, 1e9, "creep", "longitudinal creep force coefficient"),
+    _positive("W", "N", 5.6e4, 1e7, "load", "axle load"),
+)
+
+_SPECS: dict[str, ParameterSpec] = {s.name: s for s in PARAMETER_TABLE}
+PARAMETER_NAMES: tuple[str, ...] = tuple(_SPECS)
+
+
+def spec(name: str) -> ParameterSpec:
+    """Return the table row of ``name`` or raise :class:`ParameterError`."""
+    try:
+        return _SPECS[name]
+    except KeyError:
+        raise ParameterError(
+            f"unknown parameter {name!r}; known parameters: {' '.join(PARAMETER_NAMES)}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class TruckParameters:
+    """A complete, validated parameter set (SI units; Appendix A defaults).
+
+    Construct with keyword arguments or :meth:`from_mapping`; every value is
+    checked against :data:`PARAMETER_TABLE` on construction, so an instance is
+    always valid.  Instances are immutable: use :meth:`with_updates`.
+    """
+
+    m_w: float = _SPECS["m_w"].default
+    m_t: float = _SPECS["m_t"].default
+    I_wx: float = _SPECS["I_wx"].default
+    I_wy: float = _SPECS["I_wy"].default
+    I_wz: float = _SPECS["I_wz"].default
+    I_tz: float = _SPECS["I_tz"].default
+    r_0: float = _SPECS["r_0"].default
+    a: float = _SPECS["a"].default
+    conicity: float = _SPECS["conicity"].default
+    b_1: float = _SPECS["b_1"].default
+    b_2: float = _SPECS["b_2"].default
+    b_3: float = _SPECS["b_3"].default
+    L_1: float = _SPECS["L_1"].default
+    L_2: float = _SPECS["L_2"].default
+    h_T: float = _SPECS["h_T"].default
+    K_px: float = _SPECS["K_px"].default
+    K_py: float = _SPECS["K_py"].default
+    K_pz: float = _SPECS["K_pz"].default
+    C_px: float = _SPECS["C_px"].default
+    C_py: float = _SPECS["C_py"].default
+    C_pz: float = _SPECS["C_pz"].default
+    K_sx: float = _SPECS["K_sx"].default
+    K_sy: float = _SPECS["K_sy"].default
+    C_sx: float = _SPECS["C_sx"].default
+    C_sy: float = _SPECS["C_sy"].default
+    K_r: float = _SPECS["K_r"].default
+    delta: float = _SPECS["delta"].default
+    h_f: float = _SPECS["h_f"].default
+    f_11: float = _SPECS["f_11"].default
+    f_12: float = _SPECS["f_12"].default
+    f_22: float = _SPECS["f_22"].default
+    f_33: float = _SPECS["f_33"].default
+    W: float = _SPECS["W"].default
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, _SPECS[f.name].check(getattr(self, f.name)))
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any]) -> "TruckParameters":
+        """Defaults overridden by ``values``; unknown names are an error."""
+        return cls().with_updates(values)
+
+    def with_updates(self, values: Mapping[str, Any] | Iterable[tuple[str, Any]] = (), **kw: Any) -> "TruckParameters":
+        """A copy with some values replaced (validated)."""
+        items = dict(values.items() if isinstance(values, Mapping) else values)
+        items.update(kw)
+        checked = {name: spec(name).check(v) for name, v in items.items()}
+        return replace(self, **checked)
+
+    def to_dict(self) -> dict[str, float]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def parse_assignment(text: str) -> tuple[str, float]:
+    """Parse ``NAME=VALUE`` (as given to ``--set``) into a checked pair."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ParameterError(f"expected NAME=VALUE, got {text!r}")
+    return name, spec(name).check(value.strip())
+
+
+#: Key of the node in the ROS 2 params-file layout of ``config/truck.yaml``.
+NODE_NAME = "truck_sim"
+
+
+def load_yaml(path, node_name: str = NODE_NAME) -> tuple[TruckParameters, dict[str, Any]]:
+    """Read a params file: ``{node: {ros__parameters: {...}}}`` or a flat mapping.
+
+    Returns
+    -------
+    params : TruckParameters
+        The physical parameters (defaults where the file is silent).
+    extra : dict
+        Every other key under ``ros__parameters`` (node settings such as
+        ``speed`` or ``model``), left for the caller to interpret.
+    """
+    import yaml  # PyYAML ships with the ROS wheels and is pinned
+
+    with open(path, "r", encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh) or {}
+    if not isinstance(doc, dict):
+        raise ParameterError(f"{path}: expected a mapping at the top level")
+    block = doc
+    for key in (node_name, "/" + node_name, "/**"):
+        if isinstance(doc.get(key), dict) and "ros__parameters" in doc[key]:
+            block = doc[key]["ros__parameters"]
+            break
+    if not isinstance(block, dict):
+        raise ParameterError(f"{path}: expected a mapping of parameter names to values")
+    physical = {k: v for k, v in block.items() if k in _SPECS}
+    extra = {k: v for k, v in block.items() if k not in _SPECS}
+    try:
+        return TruckParameters.from_mapping(physical), extra
+    except ParameterError as exc:
+        raise ParameterError(f"{path}: {exc}") from None
+
+
+def dump_yaml(params: TruckParameters, extra: Mapping[str, Any] | None = None,
+              node_name: str = NODE_NAME) -> str:
+    """The params-file text for ``params`` (with a comment per value)."""
+    lines = [f"{node_name}:", "  ros__parameters:"]
+    for s in PARAMETER_TABLE:
+        lines.append(f"    {s.name}: {getattr(params, s.name)!r}  # {s.unit}; {s.description}")
+    for k, v in (extra or {}).items():
+        lines.append(f"    {k}: {v!r}")
+    return "\n".join(lines) + "\n"

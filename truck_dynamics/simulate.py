@@ -1,0 +1,435 @@
+"""Time responses of the truck with flange contact (Lee & Cheng Figs 3-5).
+
+The simulated system is the linear model of :mod:`truck_dynamics.model`
+plus the flange force (16): ``M q'' + C(V) q' + K q = -F_t(y)``.  Because
+(16) is a dead-band spring, the system is *piecewise linear*: inside each of
+the nine contact regions (each wheelset left flange / free / right flange) it
+is ``x' = A_r x + c_r`` exactly.
+
+Two methods:
+
+``"exact"`` (default)
+    Exact discretisation of each region, ``x(t+h) = Phi_r(h) x + gamma_r(h)``
+    from the matrix exponential of the augmented matrix, with the instant a
+    wheelset reaches ``|y_i| = delta`` located inside the step (cubic Hermite
+    guess, Newton-polished on the exact solution).  No truncation error;
+    unconditionally stable for any ``dt``.
+``"rk4"``
+    The classic fourth-order Runge-Kutta method the paper uses, fixed step,
+    as a pure function of its Butcher tableau.  With Appendix A data the
+    secondary yaw damper gives an eigenvalue near ``-3.4e3 1/s``, so RK4
+    needs ``dt < ~8e-4 s`` to be stable at all.
+
+States are ``x = [q, q']`` as deviations from the static equilibrium.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+
+from .model import TruckModel
+
+__all__ = ["RK4", "rk_step", "Stepper", "simulate", "TimeResponse", "METHODS"]
+
+METHODS = ("exact", "rk4")
+
+
+@dataclass(frozen=True)
+class ButcherTableau:
+    """An explicit Runge-Kutta method as data."""
+
+    c: tuple
+    a: tuple
+    b: tuple
+    order: int
+
+
+#: The classic fourth-order Runge-Kutta method.
+RK4 = ButcherTableau(c=(0.0, 0.5, 0.5, 1.0),
+                     a=((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+                     b=(1 / 6, 1 / 3, 1 / 3, 1 / 6), order=4)
+
+
+def rk_step(f, t, x, h, tableau: ButcherTableau = RK4):
+    """One explicit Runge-Kutta step of ``x' = f(t, x)`` (a pure function)."""
+    k = []
+    for ci, ai in zip(tableau.c, tableau.a):
+        xi = x + h * sum((aij * kj for aij, kj in zip(ai, k)), np.zeros_like(x))
+        k.append(f(t + ci * h, xi))
+    return x + h * sum(bi * ki for bi, ki in zip(tableau.b, k))
+
+
+class Stepper:
+    """Advance the truck by fixed steps ``dt`` (used by the ROS node).
+
+    Parameters
+    ----------
+    model : TruckModel
+    V : float
+        Speed [m/s], > 0.
+    dt : float
+        Step [s], > 0.
+    method : {"exact", "rk4"}
+    flange : bool
+        Include the flange force (16).
+    x0 : array_like, optional
+        Initial state ``[q, q']`` (default: equilibrium).
+
+    Attributes
+    ----------
+    x : ndarray
+        Current state.
+    t : float
+        Simulated time [s].
+    steps : int
+        Steps taken since construction or :meth:`reset`.
+    events : int
+        Flange contact changes located so far.
+    """
+
+    def __init__(self, model: TruckModel, V: float, dt: float, method: str = "exact",
+                 flange: bool = True, x0=None):
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"time step dt must be finite and > 0 s, got {dt!r}")
+        self.method = method
+        self.flange = flange
+        self.dt = float(dt)
+        self._model = model
+        self._V = None
+        self.set_speed(V)
+        self.reset(x0)
+
+    # -- configuration -------------------------------------------------
+    @property
+    def model(self) -> TruckModel:
+        return self._model
+
+    @property
+    def V(self) -> float:
+        return self._V
+
+    def set_speed(self, V: float) -> None:
+        """Change the speed; takes effect on the next step."""
+        if not (math.isfinite(V) and V > 0):
+            raise ValueError(f"speed V must be finite and > 0 m/s, got {V!r}")
+        self._V = float(V)
+        self._A = self._model.A(self._V)
+        self._cache = {}
+
+    def set_model(self, model: TruckModel) -> None:
+        """Swap the model (new parameters); the state is kept if the size matches."""
+        old_n = self._model.n_states
+        self._model = model
+        self.set_speed(self._V)
+        if model.n_states != old_n:
+            self.reset()
+
+    def reset(self, x0=None) -> None:
+        """Back to the equilibrium (or to ``x0``); time and counters to zero."""
+        n = self._model.n_states
+        self.x = np.zeros(n) if x0 is None else np.array(x0, dtype=float).reshape(n)
+        self.t = 0.0
+        self.steps = 0
+        self.events = 0
+
+    def perturb(self, name: str, displacement: float = 0.0, velocity: float = 0.0) -> None:
+        """Add to a coordinate and its rate (a kick)."""
+        k = self._model.index(name)
+        self.x[k] += displacement
+        self.x[self._model.n_dof + k] += velocity
+
+    # -- contact regions ------------------------------------------------
+    def _rows(self):
+        return self._model.flange_rows if self.flange else ()
+
+    def region(self, x=None) -> tuple:
+        """Contact side per wheelset: -1 right flange, 0 free, +1 left flange."""
+        x = self.x if x is None else x
+        d = self._model.params.delta
+        return tuple(int(np.sign(x[r])) if abs(x[r]) > d else 0 for r in self._rows())
+
+    @property
+    def flange_contact(self) -> tuple:
+        """``(front, rear)`` flange contact flags (``|y_i| > delta``)."""
+        d = self._model.params.delta
+        return tuple(bool(abs(self.x[r]) > d) for r in self._model.flange_rows)
+
+    def _affine(self, region):
+        """``(A_r, c_r)`` of ``x' = A_r x + c_r`` in a contact region."""
+        A = self._A.copy()
+        c = np.zeros(len(A))
+        n = self._model.n_dof
+        p = self._model.params
+        for r, s in zip(self._rows(), region):
+            if s:
+                m = self._model.M[r, r]
+                A[n + r, r] -= p.K_r / m
+                c[n + r] = s * p.K_r * p.delta / m
+        return A, c
+
+    def _propagator(self, region, h):
+        key = (region, h)
+        P = self._cache.get(key)
+        if P is None:
+            A, c = self._affine(region)
+            N = len(A)
+            aug = np.zeros((N + 1, N + 1))
+            aug[:N, :N] = A * h
+            aug[:N, N] = c * h
+            E = expm(aug)
+            P = (E[:N, :N], E[:N, N])
+            if h == self.dt:
+                self._cache[key] = P
+        return P
+
+    def _rhs(self, x):
+        if not self.flange:
+            return self._A @ x
+        return self._model.rhs(x, self._V)
+
+    # -- stepping --------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps of ``dt``."""
+        if self.method == "rk4":
+            f = lambda t, x: self._rhs(x)  # noqa: E731
+            for _ in range(n):
+                self.x = rk_step(f, self.t, self.x, self.dt)
+                self.steps += 1
+                self.t = self.steps * self.dt if self.steps else 0.0
+            return
+        for _ in range(n):
+            self._exact_step()
+            self.steps += 1
+        self.t = self._t0 + self.steps * self.dt
+
+    _t0 = 0.0
+
+    def _exact_step(self) -> None:
+        h_left = self.dt
+        x = self.x
+        for _ in range(16):                    # at most a few contact changes per step
+            reg = self.region(x)
+            Phi, gam = self._propagator(reg, h_left)
+            x_new = Phi @ x + gam
+            tau = self._first_crossing(x, x_new, h_left, reg)
+            if tau is None:
+                self.x = x_new
+                return
+            Phi, gam = self._propagator(reg, tau)
+            x = Phi @ x + gam
+            # land exactly on the boundary, then step over it
+            self.events += 1
+            h_left -= tau
+            x = self._nudge(x, reg)
+            if h_left <= 0:
+                break
+        self.x = x
+
+    def _nudge(self, x, reg):
+        """Move a wheelset sitting on ``|y| = delta`` into the region it is heading to."""
+        d = self._model.params.delta
+        n = self._model.n_dof
+        x = x.copy()
+        for r, s in zip(self._rows(), reg):
+            if abs(abs(x[r]) - d) <= 1e-12 * d + 1e-15:
+                v = x[n + r]
+                side = np.sign(x[r])
+                inward = (side * v) < 0
+                x[r] = side * (d * (1 - 1e-12) if inward else d * (1 + 1e-12))
+        return x
+
+    def _first_crossing(self, x0, x1, h, reg):
+        """Time of the first ``|y_i| = delta`` crossing in ``(0, h]``, or None.
+
+        The rate of ``y_i`` is part of the state, so the cubic Hermite through
+        both ends costs nothing to set up; it is only solved when the
+        boundary is within reach of it, then polished on the exact solution.
+        """
+        d = self._model.params.delta
+        n = self._model.n_dof
+        best = None
+        for r, s in zip(self._rows(), reg):
+            y0, y1, v0, v1 = x0[r], x1[r], x0[n + r] * h, x1[n + r] * h
+            reach = abs(v0) + abs(v1)
+            for target in ((d, -d) if s == 0 else (s * d,)):
+                g0, g1 = y0 - target, y1 - target
+                if g0 * g1 > 0 and min(abs(g0), abs(g1)) > reach:
+                    continue                      # the cubic cannot reach the boundary
+                tau = _hermite_root(g0, g1, v0, v1)
+                if tau is None:
+                    continue
+                tau = self._polish(x0, reg, r, target, tau * h, h)
+                if tau is not None and (best is None or tau < best):
+                    best = tau
+        return best
+
+    def _polish(self, x0, reg, r, target, tau, h):
+        """Newton on the exact region solution ``y_r(tau) = target``."""
+        n = self._model.n_dof
+        for _ in range(4):
+            Phi, gam = self._propagator(reg, tau)
+            xt = Phi @ x0 + gam
+            g, dg = xt[r] - target, xt[n + r]
+            if dg == 0:
+                break
+            step = g / dg
+            tau = min(max(tau - step, 0.0), h)
+            if abs(step) < 1e-15 + 1e-12 * h:
+                break
+        if tau <= 0.0 or tau >= h * (1 - 1e-12):
+            return None
+        return tau
+
+    @property
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.x)))
+
+
+def _hermite_root(g0, g1, d0, d1):
+    """First root in (0, 1] of the cubic Hermite through (g0, d0), (g1, d1)."""
+    # cubic coefficients in s on [0, 1]
+    c0, c1 = g0, d0
+    c2 = 3 * (g1 - g0) - 2 * d0 - d1
+    c3 = 2 * (g0 - g1) + d0 + d1
+    roots = np.roots([c3, c2, c1, c0]) if (c3 or c2 or c1) else []
+    real = sorted(s.real for s in roots if abs(s.imag) < 1e-9 and 1e-12 < s.real <= 1 + 1e-12)
+    if not real:
+        return None
+    return min(real[0], 1.0)
+
+
+@dataclass
+class TimeResponse:
+    """A simulated run.
+
+    Attributes
+    ----------
+    model : str
+    speed : float
+        [m/s]
+    t : ndarray (N,)
+        [s]
+    x : ndarray (N, 2n)
+        States ``[q, q']`` (SI) at ``t``.
+    coordinates : tuple of str
+    method : str
+    params : TruckParameters
+    """
+
+    model: str
+    speed: float
+    t: np.ndarray
+    x: np.ndarray
+    coordinates: tuple
+    method: str
+    params: object = field(repr=False)
+
+    def q(self, name: str) -> np.ndarray:
+        """Time history of coordinate ``name`` (``"y1"``) or rate (``"y1_dot"``)."""
+        n = len(self.coordinates)
+        if name.endswith("_dot"):
+            return self.x[:, n + self.coordinates.index(name[:-4])]
+        return self.x[:, self.coordinates.index(name)]
+
+    def wheel_lift(self) -> dict:
+        """Peak vertical wheel displacement ``|z1 +- a phi1|`` of the front wheelset [m].
+
+        ``D_V1 = z1 - a phi1`` is the right wheel (Fig 3), ``z1 + a phi1`` the
+        left.  Compare with the flange height ``h_f``: while both stay below
+        it the wheels do not climb off the rails.
+        """
+        a = self.params.a
+        if "z1" in self.coordinates:
+            z, phi = self.q("z1"), self.q("phi1")
+        else:  # 6-DOF: kinematic roll, no vertical motion
+            z, phi = np.zeros_like(self.t), self.params.conicity / a * self.q("y1")
+        right, left = z - a * phi, z + a * phi
+        peak = float(max(np.abs(right).max(), np.abs(left).max()))
+        return {"right_peak_m": float(np.abs(right).max()), "left_peak_m": float(np.abs(left).max()),
+                "flange_height_m": self.params.h_f, "below_flange_height": peak < self.params.h_f}
+
+    def flange_contact_fraction(self) -> float:
+        """Fraction of samples with a wheelset beyond the flange clearance."""
+        d = self.params.delta
+        ys = [self.q(c) for c in ("y1", "y2")]
+        return float(np.mean((np.abs(ys[0]) > d) | (np.abs(ys[1]) > d)))
+
+    def to_csv(self, path) -> None:
+        names = list(self.coordinates) + [c + "_dot" for c in self.coordinates]
+        header = "t_s," + ",".join(names)
+        np.savetxt(path, np.column_stack([self.t, self.x]), delimiter=",", header=header, comments="")
+
+    def to_dict(self, every: int = 1) -> dict:
+        n = len(self.coordinates)
+        d = {"model": self.model, "speed_m_s": self.speed, "speed_kmh": self.speed * 3.6,
+             "method": self.method, "t_s": self.t[::every].tolist()}
+        for k, c in enumerate(self.coordinates):
+            d[c] = self.x[::every, k].tolist()
+            d[c + "_dot"] = self.x[::every, n + k].tolist()
+        d["wheel_lift"] = self.wheel_lift()
+        return d
+
+    def plot(self, names=("y1", "psi1"), axes=None):
+        """Time histories in the paper's units (mm, mrad)."""
+        import matplotlib.pyplot as plt
+
+        if axes is None:
+            _, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 2.2 * len(names)), squeeze=False)
+            axes = axes[:, 0]
+        for ax, name in zip(axes, names):
+            scale, unit = (1e3, "mm") if name[0] in "yz" else (1e3, "mrad")
+            ax.plot(self.t, scale * self.q(name), lw=0.8)
+            ax.set_ylabel(f"{name} [{unit}]")
+            ax.grid(alpha=0.3)
+        axes[0].set_title(f"{self.model}, V = {self.speed * 3.6:.0f} km/h ({self.method})")
+        axes[-1].set_xlabel("t [s]")
+        return axes
+
+
+def simulate(model: TruckModel, V: float, duration: float, dt: float = 1e-3, method: str = "exact",
+             x0=None, initial: dict | None = None, flange: bool = True, output_every: int = 1) -> TimeResponse:
+    """Simulate ``duration`` seconds at speed ``V`` [m/s].
+
+    Parameters
+    ----------
+    model : TruckModel
+    V : float
+        Speed [m/s].
+    duration, dt : float
+        [s]
+    method : {"exact", "rk4"}
+    x0 : array_like, optional
+        Initial state ``[q, q']``.
+    initial : dict, optional
+        ``{coordinate: value}`` added to ``x0`` (``"y1_dot"`` for rates).
+    flange : bool
+        Include the flange force (16).
+    output_every : int
+        Keep every k-th step.
+
+    Returns
+    -------
+    TimeResponse
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0 s, got {duration!r}")
+    st = Stepper(model, V, dt, method=method, flange=flange, x0=x0)
+    for name, value in (initial or {}).items():
+        if name.endswith("_dot"):
+            st.perturb(name[:-4], velocity=float(value))
+        else:
+            st.perturb(name, displacement=float(value))
+    n_steps = int(round(duration / dt))
+    keep = max(int(output_every), 1)
+    ts, xs = [0.0], [st.x.copy()]
+    for k in range(1, n_steps + 1):
+        st.step()
+        if k % keep == 0 or k == n_steps:
+            ts.append(k * dt)
+            xs.append(st.x.copy())
+    return TimeResponse(model.kind, float(V), np.array(ts), np.array(xs), model.coordinates, method, model.params)
