@@ -1,7 +1,364 @@
-"""Command line (placeholder until the subcommands land)."""
+"""``truck-dynamics``: the command line.  One function per subcommand, no physics.
+
+Speeds are given and printed in km/h here (the edges); everything inside is SI.
+Bad input exits with status 2 and a one-line message, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
 import sys
+
+from .parameters import ParameterError, TruckParameters, load_yaml, parse_assignment
+
+__all__ = ["main"]
+
+
+class UsageError(Exception):
+    """A user error to print as one line (exit status 2)."""
+
+
+# --------------------------------------------------------------------------- helpers
+def _params_from_args(args) -> TruckParameters:
+    params = TruckParameters()
+    if getattr(args, "config", None):
+        params, _ = load_yaml(args.config)
+    updates = dict(parse_assignment(s) for s in (getattr(args, "set", None) or []))
+    return params.with_updates(updates)
+
+
+def _print_json(obj) -> None:
+    def default(o):
+        if isinstance(o, complex):
+            return [o.real, o.imag]
+        if hasattr(o, "tolist"):
+            return o.tolist()
+        raise TypeError(type(o).__name__)
+
+    def clean(o):
+        if isinstance(o, float) and not math.isfinite(o):
+            return None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        return o
+
+    print(json.dumps(clean(obj), indent=2, default=default))
+
+
+def _progress(total: int, desc: str):
+    """A tqdm progress bar on a terminal, nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="pt", leave=False)
+    return (lambda done: bar.update(done - bar.n)), bar.close
+
+
+def _speed_range(args):
+    lo = None if args.v_min_kmh is None else args.v_min_kmh / 3.6
+    hi = None if args.v_max_kmh is None else args.v_max_kmh / 3.6
+    return lo, hi
+
+
+def _add_model_args(p, speed_range=True):
+    p.add_argument("--model", choices=("10dof", "6dof"), default="10dof", help="truck model (default 10dof)")
+    p.add_argument("--config", metavar="FILE", help="params file (ROS 2 layout, e.g. config/truck.yaml)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (SI units); repeatable")
+    if speed_range:
+        p.add_argument("--v-min-kmh", type=float, default=None, help="search range start [km/h] (default 3.6)")
+        p.add_argument("--v-max-kmh", type=float, default=None, help="search range end [km/h] (default 1500)")
+
+
+# --------------------------------------------------------------------------- physics commands
+def cmd_critical_speed(args) -> int:
+    from .model import build_model
+    from .stability import critical_speed
+
+    r = critical_speed(build_model(_params_from_args(args), args.model), v_min=_speed_range(args)[0],
+                       v_max=_speed_range(args)[1])
+    if args.json:
+        _print_json(r.to_dict())
+    else:
+        print(r.summary())
+        for name, (amp, ph) in r.mode.items():
+            print(f"  {name:6s} amplitude {amp:8.4f}  phase {ph:7.1f} deg")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .studies import sweep, sweep_values
+
+    params = _params_from_args(args)
+    values = sweep_values(args.from_, args.to, args.points, args.log)
+    models = [args.model] if args.model != "both" else ["10dof", "6dof"]
+    conicities = args.conicity or None
+    total = len(values) * len(models) * (len(conicities) if conicities else 1)
+    update, close = _progress(total, f"sweep {args.name}")
+    try:
+        res = sweep(args.name, values, models=models, conicities=conicities, params=params,
+                    v_min=_speed_range(args)[0], v_max=_speed_range(args)[1], progress=update)
+    finally:
+        close()
+    if args.csv:
+        res.to_csv(args.csv)
+    if args.plot:
+        _save_plot(res.plot(), args.plot)
+    if args.json:
+        _print_json(res.to_dict())
+    elif not args.csv:
+        print(f"{'value':>14s} " + " ".join(f"{c.label:>22s}" for c in res.curves) + "   [V_cr km/h]")
+        for k, x in enumerate(res.values):
+            print(f"{x:14.6g} " + " ".join(f"{c.critical_speed[k] * 3.6:22.2f}" for c in res.curves))
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from .model import build_model
+    from .simulate import simulate
+
+    if not (math.isfinite(args.speed_kmh) and args.speed_kmh > 0):
+        raise UsageError(f"--speed-kmh must be > 0, got {args.speed_kmh}")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration must be > 0 s, got {args.duration}")
+    model = build_model(_params_from_args(args), args.model)
+    initial = {}
+    for item in args.initial or []:
+        name, sep, value = item.partition("=")
+        coord = name[:-4] if name.endswith("_dot") else name
+        if not sep or coord not in model.coordinates:
+            raise UsageError(f"--initial expects COORD=VALUE with COORD in {' '.join(model.coordinates)} "
+                             f"(or COORD_dot), got {item!r}")
+        try:
+            initial[name] = float(value)
+        except ValueError:
+            raise UsageError(f"--initial {name}: not a number: {value!r}") from None
+        if not math.isfinite(initial[name]):
+            raise UsageError(f"--initial {name}: must be finite")
+    res = simulate(model, args.speed_kmh / 3.6, args.duration, dt=args.dt, method=args.method,
+                   initial=initial or {"y1": 0.003}, flange=not args.no_flange)
+    if args.csv:
+        res.to_csv(args.csv)
+    if args.plot:
+        _save_plot(res.plot(("y1", "psi1", "y_t"))[0], args.plot)
+    if getattr(args, "rerun", None):
+        from .recording.rerun_export import response_to_rerun
+
+        response_to_rerun(res, args.rerun)
+    if args.json:
+        _print_json(res.to_dict(every=max(1, int(round(0.01 / args.dt)))))
+    else:
+        lift = res.wheel_lift()
+        n = len(res.t)
+        tail = slice(max(0, n - int(round(1.0 / args.dt))), n)
+        print(f"{res.model} at {args.speed_kmh:.1f} km/h, {args.duration:g} s ({res.method}, dt={args.dt:g} s)")
+        print(f"  max |y1| in the last second: {abs(res.q('y1')[tail]).max() * 1e3:.3f} mm "
+              f"(flange clearance {model.params.delta * 1e3:.2f} mm)")
+        print(f"  flange contact: {100 * res.flange_contact_fraction():.1f} % of samples")
+        print(f"  peak wheel lift |z1 -+ a phi1|: {max(lift['right_peak_m'], lift['left_peak_m']) * 1e3:.3f} mm "
+              f"(flange height {lift['flange_height_m'] * 1e3:.0f} mm: "
+              f"{'below' if lift['below_flange_height'] else 'ABOVE'})")
+    return 0
+
+
+def cmd_figures(args) -> int:
+    from .figures import make_figures
+
+    paths = make_figures(args.out, progress=lambda text: print(text, file=sys.stderr))
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _save_plot(ax, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ax.figure.tight_layout()
+    ax.figure.savefig(path, dpi=120)
+
+
+# --------------------------------------------------------------------------- ROS commands
+def cmd_node(args) -> int:
+    from .ros import run_node
+
+    return run_node(args.ros_args)
+
+
+def cmd_call(args) -> int:
+    from .ros import call_critical_speed
+
+    overrides = dict(parse_assignment(s) for s in (args.set or []))
+    lo, hi = _speed_range(args)
+    r = call_critical_speed(args.model or "", overrides, lo or 0.0, hi or 0.0, timeout=args.timeout)
+    if args.json:
+        _print_json(r)
+    else:
+        if not r.get("success", False):
+            raise UsageError(f"the node refused: {r.get('message')}")
+        print(r.get("message") or json.dumps(r))
+    return 0
+
+
+def cmd_param(args) -> int:
+    from . import ros
+
+    if args.action == "list":
+        for name in ros.param_list(timeout=args.timeout):
+            print(name)
+    elif args.action == "get":
+        if not args.items:
+            raise UsageError("param get needs at least one NAME")
+        for name, value in ros.param_get(args.items, timeout=args.timeout).items():
+            print(f"{name}: {value}")
+    else:
+        assignments = {}
+        for item in args.items:
+            name, sep, value = item.partition("=")
+            if not sep:
+                raise UsageError(f"param set expects NAME=VALUE, got {item!r}")
+            assignments[name.strip()] = value.strip()
+        if not assignments:
+            raise UsageError("param set needs at least one NAME=VALUE")
+        failed = 0
+        for name, ok, reason in ros.param_set(assignments, timeout=args.timeout):
+            print(f"{name}: {'set' if ok else 'rejected: ' + reason}")
+            failed += not ok
+        return 1 if failed else 0
+    return 0
+
+
+def cmd_echo(args) -> int:
+    from .ros import echo
+
+    return echo(args.topic, count=args.count, timeout=args.timeout, as_json=args.json)
+
+
+def cmd_replay(args) -> int:
+    from .recording.replay import replay_cli
+
+    return replay_cli(args)
+
+
+def cmd_to_rerun(args) -> int:
+    from .recording.rerun_export import to_rerun_cli
+
+    return to_rerun_cli(args)
+
+
+# --------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="truck-dynamics",
+                                 description="Hunting stability of a railway truck (Lee & Cheng): "
+                                             "critical speed, sweeps, time responses, ROS 2 node.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("critical-speed", help="critical hunting speed V_cr, frequency and mode shape")
+    _add_model_args(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_critical_speed)
+
+    p = sub.add_parser("sweep", help="V_cr over one parameter")
+    p.add_argument("name", help="parameter name (see config/truck.yaml)")
+    p.add_argument("--from", dest="from_", type=float, required=True)
+    p.add_argument("--to", type=float, required=True)
+    p.add_argument("--points", type=int, default=50)
+    p.add_argument("--log", action="store_true", help="geometric spacing")
+    _add_model_args(p)
+    p.set_defaults(model="10dof")
+    p._option_string_actions["--model"].choices = ("10dof", "6dof", "both")
+    p.add_argument("--conicity", type=float, action="append", help="conicity to sweep at; repeatable")
+    p.add_argument("--csv", metavar="FILE")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("simulate", help="time response with flange contact")
+    _add_model_args(p, speed_range=False)
+    p.add_argument("--speed-kmh", type=float, required=True)
+    p.add_argument("--duration", type=float, default=5.0, help="[s]")
+    p.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
+    p.add_argument("--method", choices=("exact", "rk4"), default="exact")
+    p.add_argument("--initial", action="append", metavar="COORD=VALUE",
+                   help="initial offset (SI), e.g. y1=0.003 or y1_dot=0.1; default y1=0.003")
+    p.add_argument("--no-flange", action="store_true", help="leave out the flange force (16)")
+    p.add_argument("--csv", metavar="FILE")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--rerun", metavar="FILE.rrd", help="write a rerun recording of the run")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("figures", help="regenerate the paper's Figs 3-11 (PNG + CSV)")
+    p.add_argument("--out", default="figures", metavar="DIR")
+    p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("node", help="run the ROS 2 node truck_sim (arguments after it go to ROS)")
+    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="e.g. --ros-args --params-file config/truck.yaml")
+    p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("call", help="call a service of a running node")
+    csub = p.add_subparsers(dest="service", required=True, metavar="SERVICE")
+    c = csub.add_parser("critical-speed", help="/truck/compute_critical_speed")
+    c.add_argument("--model", choices=("10dof", "6dof"), default=None)
+    c.add_argument("--set", action="append", metavar="NAME=VALUE")
+    c.add_argument("--v-min-kmh", type=float, default=None)
+    c.add_argument("--v-max-kmh", type=float, default=None)
+    c.add_argument("--timeout", type=float, default=10.0)
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_call)
+
+    p = sub.add_parser("param", help="get, set or list parameters of the running node")
+    p.add_argument("action", choices=("get", "set", "list"))
+    p.add_argument("items", nargs="*", metavar="NAME or NAME=VALUE")
+    p.add_argument("--timeout", type=float, default=10.0)
+    p.set_defaults(func=cmd_param)
+
+    p = sub.add_parser("echo", help="print messages of a topic")
+    p.add_argument("topic")
+    p.add_argument("--count", type=int, default=0, help="stop after N messages (0: until Ctrl-C)")
+    p.add_argument("--timeout", type=float, default=10.0, help="give up if nothing arrives [s]")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_echo)
+
+    p = sub.add_parser("replay", help="republish an MCAP recording into ROS")
+    p.add_argument("file")
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--start", type=float, default=0.0, help="offset into the file [s]")
+    p.add_argument("--duration", type=float, default=None, help="[s]")
+    p.add_argument("--topics", nargs="+", default=None)
+    p.add_argument("--clock", action="store_true", help="publish /clock from the recorded stamps")
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("to-rerun", help="convert an MCAP recording to a rerun .rrd")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.rrd")
+    p.add_argument("--exaggeration", type=float, default=20.0, help="scale of the 3-D motion")
+    p.add_argument("--spawn", action="store_true", help="open the viewer if a display exists")
+    p.set_defaults(func=cmd_to_rerun)
+    return ap
 
 
 def main(argv=None) -> int:
-    print("truck-dynamics: no subcommands yet", file=sys.stderr)
-    return 2
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, UsageError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        print(f"truck-dynamics {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:  # a ROS client timing out, a broken file, ...
+        name = type(exc).__name__
+        if name.endswith(("Error", "Timeout", "NotAvailable")) and not isinstance(exc, (TypeError, AttributeError,
+                                                                                         NameError, KeyError)):
+            print(f"truck-dynamics {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -230,8 +230,17 @@ def critical_speed(model=None, kind: str = "10dof", v_min: float | None = None,
                                    unstable_at_all_speeds=False, stable_in_search_range=True,
                                    evaluations=evals, **base)
     a, b = bracket
+
+    def alpha(v):
+        nonlocal evals
+        evals += 1
+        return spectral_abscissa(m, v)
+
     while True:
-        vc = brentq(f, a, b, xtol=1e-12 * b, rtol=4 * _EPS, maxiter=200)
+        # The tolerance decides which grid points are unstable; the crossing
+        # itself is the root of alpha, wherever alpha(a) <= 0 < alpha(b) allows.
+        root_of = alpha if alpha(a) <= 0 < alpha(b) else f
+        vc = brentq(root_of, a, b, xtol=1e-12 * b, rtol=4 * _EPS, maxiter=200)
         # Brent finds *a* root of the bracket; make sure none lies below it.
         probe = np.linspace(a, vc, 10)[1:-1]
         gp = _margin(m, probe)

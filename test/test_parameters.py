@@ -1,0 +1,98 @@
+"""Parameter table and validation: every rule gives a clear message."""
+import math
+
+import pytest
+
+from truck_dynamics.parameters import (PARAMETER_NAMES, PARAMETER_TABLE, ParameterError, TruckParameters,
+                                       dump_yaml, load_yaml, parse_assignment)
+
+REQUIRED = ("m_w m_t I_wx I_wy I_wz I_tz r_0 a conicity b_1 b_2 b_3 L_1 L_2 h_T K_px K_py K_pz C_px C_py C_pz "
+            "K_sx K_sy C_sx C_sy K_r delta h_f f_11 f_12 f_22 f_33 W").split()
+
+
+def test_names_are_exactly_the_issue_list():
+    assert list(PARAMETER_NAMES) == REQUIRED
+
+
+def test_defaults_are_appendix_a():
+    p = TruckParameters()
+    assert (p.m_w, p.m_t, p.I_wx, p.I_wy, p.I_tz) == (1117.9, 350.26, 608.1, 72.0, 105.2)
+    assert (p.K_px, p.K_py, p.K_pz, p.C_pz, p.K_sx, p.K_sy, p.C_sx, p.C_sy) == (9e5, 3.9e5, 4.32e5, 3e4, 4.5e3,
+                                                                              4.5e3, 9e4, 1.8e3)
+    assert (p.f_11, p.f_12, p.f_22, p.f_33, p.W, p.delta, p.h_f) == (2.212e6, 3120, 16, 2.563e6, 5.6e4, 0.00923,
+                                                                     0.03)
+    assert p.C_px == 0 and p.C_py == 0                       # not given in the paper
+
+
+POSITIVE = [s.name for s in PARAMETER_TABLE if s.kind in ("mass", "inertia", "length", "creep", "load")]
+NON_NEGATIVE = [s.name for s in PARAMETER_TABLE if s.kind in ("stiffness", "damping")]
+
+
+@pytest.mark.parametrize("name", POSITIVE)
+@pytest.mark.parametrize("value", [0.0, -1.0])
+def test_non_positive_physical_sizes_are_rejected_with_the_range(name, value):
+    with pytest.raises(ParameterError, match=rf"^{name}=.*out of range: allowed \(0, "):
+        TruckParameters().with_updates({name: value})
+
+
+@pytest.mark.parametrize("name", NON_NEGATIVE)
+def test_stiffness_and_damping_may_be_zero_not_negative(name):
+    assert getattr(TruckParameters().with_updates({name: 0.0}), name) == 0.0
+    with pytest.raises(ParameterError, match=rf"^{name}=-1 is out of range: allowed \[0, "):
+        TruckParameters().with_updates({name: -1.0})
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_nan_and_inf_are_rejected(value):
+    with pytest.raises(ParameterError, match="K_py: must be finite"):
+        TruckParameters().with_updates(K_py=value)
+
+
+@pytest.mark.parametrize("value", ["abc", None, True, [1.0]])
+def test_non_numbers_are_rejected(value):
+    with pytest.raises(ParameterError, match="m_w: expected a number"):
+        TruckParameters().with_updates(m_w=value)
+
+
+def test_unknown_name_lists_the_known_ones():
+    with pytest.raises(ParameterError, match="unknown parameter 'K_xx'.*K_px"):
+        TruckParameters().with_updates(K_xx=1.0)
+    with pytest.raises(TypeError):
+        TruckParameters(K_xx=1.0)
+
+
+def test_constructor_validates_too():
+    with pytest.raises(ParameterError, match="W"):
+        TruckParameters(W=-5.0)
+
+
+def test_conicity_range():
+    with pytest.raises(ParameterError, match="conicity"):
+        TruckParameters().with_updates(conicity=0.0)
+    with pytest.raises(ParameterError, match="conicity"):
+        TruckParameters().with_updates(conicity=2.0)
+
+
+def test_parse_assignment():
+    assert parse_assignment("K_px=1e6") == ("K_px", 1e6)
+    for bad in ("K_px", "=3", "K_px=", "zz=1"):
+        with pytest.raises(ParameterError):
+            parse_assignment(bad)
+
+
+def test_yaml_round_trip_and_shipped_config(tmp_path):
+    p = TruckParameters().with_updates(K_px=1.5e6, conicity=0.2)
+    path = tmp_path / "p.yaml"
+    path.write_text(dump_yaml(p, {"speed": 90.0}))
+    q, extra = load_yaml(path)
+    assert q == p and extra == {"speed": 90.0}
+    shipped, node = load_yaml("config/truck.yaml")
+    assert shipped == TruckParameters()
+    assert node["model"] == "10dof" and node["speed"] > 0
+
+
+def test_yaml_errors_name_the_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("truck_sim:\n  ros__parameters:\n    m_w: -3\n")
+    with pytest.raises(ParameterError, match="bad.yaml: m_w"):
+        load_yaml(bad)

@@ -1,0 +1,117 @@
+"""Time integration: exactness, RK4 order, decay/growth around V_cr, flange contact."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from truck_dynamics.model import build_model
+from truck_dynamics.simulate import RK4, Stepper, rk_step, simulate
+from truck_dynamics.stability import critical_speed
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model()
+
+
+@pytest.fixture(scope="module")
+def vcr(model):
+    return critical_speed(model).critical_speed
+
+
+def test_rk4_tableau_invariants():
+    assert sum(RK4.b) == pytest.approx(1.0)
+    for c, a in zip(RK4.c, RK4.a):
+        assert sum(a) == pytest.approx(c)
+    # order conditions up to 4 for the classic method
+    b, c = np.array(RK4.b), np.array(RK4.c)
+    assert b @ c == pytest.approx(1 / 2) and b @ c**2 == pytest.approx(1 / 3) and b @ c**3 == pytest.approx(1 / 4)
+
+
+def test_rk4_order_of_convergence(model):
+    """Error of RK4 on the linear system (no flange) falls as dt^4."""
+    V = 100.0
+    A = model.A(V)
+    x0 = np.zeros(20)
+    x0[0] = 0.002
+    T = 0.2
+    exact = expm(A * T) @ x0
+    errs = []
+    for n in (400, 800, 1600):
+        h = T / n
+        x = x0.copy()
+        for k in range(n):
+            x = rk_step(lambda t, z: A @ z, k * h, x, h)
+        errs.append(np.abs(x - exact).max())
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 3.8) and np.all(orders < 4.3), orders
+
+
+def test_exact_method_matches_tight_dop853_with_flange_contact(model):
+    V = 500 / 3.6
+    x0 = np.zeros(20)
+    x0[0] = 0.012                                      # start in flange contact
+    ref = solve_ivp(lambda t, x: model.rhs(x, V), (0, 1.0), x0, method="DOP853", rtol=1e-12, atol=1e-13,
+                    t_eval=np.linspace(0, 1.0, 1001))
+    res = simulate(model, V, 1.0, dt=1e-3, x0=x0)
+    assert np.abs(res.x[:, :10] - ref.y.T[:, :10]).max() < 1e-6
+    assert res.flange_contact_fraction() > 0.05
+
+
+def test_exact_method_is_stable_where_rk4_is_not(model):
+    """The yaw-damper mode (~ -3.4e3 1/s) makes RK4 unstable at dt = 1 ms."""
+    assert np.linalg.eigvals(model.A(100.0)).real.min() < -2.8 / 1e-3
+    x0 = np.zeros(20)
+    x0[0] = 0.001
+    rk = simulate(model, 100.0, 0.5, dt=1e-3, method="rk4", x0=x0, flange=False)
+    ex = simulate(model, 100.0, 0.5, dt=1e-3, method="exact", x0=x0, flange=False)
+    assert not np.all(np.abs(rk.x[-1]) < 1) and np.abs(ex.x[-1]).max() < 1e-2
+
+
+def _envelope(res, name="y1", window=1.0):
+    dt = res.t[1] - res.t[0]
+    n = int(round(window / dt))
+    y = np.abs(res.q(name))
+    return y[:n].max(), y[-n:].max()
+
+
+def test_decay_below_and_growth_above_vcr(model, vcr):
+    below = simulate(model, 0.9 * vcr, 6.0, initial={"y1": 0.003})
+    first, last = _envelope(below)
+    assert last < 0.5 * first
+    above = simulate(model, 1.1 * vcr, 6.0, initial={"y1": 0.001}, flange=False)
+    first, last = _envelope(above)
+    assert last > 2 * first
+    # growth rate ~ the unstable eigenvalue's real part
+    sigma = np.linalg.eigvals(model.A(1.1 * vcr)).real.max()
+    assert last / first == pytest.approx(np.exp(sigma * 5.0), rel=0.5)
+
+
+def test_above_vcr_grows_into_flange_contact_and_stays_bounded(model, vcr):
+    res = simulate(model, 500 / 3.6, 8.0, initial={"y1": 0.003})
+    y = np.abs(res.q("y1"))
+    assert y.max() > model.params.delta                # reaches the flange
+    assert y.max() < 3 * model.params.delta            # and the rail spring holds it
+    assert res.wheel_lift()["below_flange_height"]     # paper Fig 3: wheel lift << 30 mm
+
+
+def test_stepper_speed_change_and_perturb(model):
+    st = Stepper(model, 50.0, 1e-3)
+    st.perturb("y1", 0.002, 0.0)
+    st.step(100)
+    assert st.steps == 100 and st.t == pytest.approx(0.1)
+    st.set_speed(120.0)
+    st.step(10)
+    assert st.V == 120.0 and st.is_finite
+    st.reset()
+    assert np.all(st.x == 0) and st.steps == 0
+    with pytest.raises(ValueError):
+        st.set_speed(float("nan"))
+    with pytest.raises(ValueError):
+        Stepper(model, 50.0, 0.0)
+
+
+def test_six_dof_simulates(vcr):
+    m6 = build_model(kind="6dof")
+    res = simulate(m6, 100.0, 2.0, initial={"y1": 0.003})
+    assert res.x.shape[1] == 12 and np.all(np.isfinite(res.x))
