@@ -4,6 +4,15 @@ The physics (``parameters``, ``model``, ``stability``, ``simulate``, ``studies``
 imports numpy and scipy only; ROS, MCAP and rerun live in ``ros`` and
 ``recording`` and only convert.
 """
-from .parameters import TruckParameters, ParameterError  # noqa: F401
+import os as _os
+
+# Every linear-algebra problem here is tiny (20 x 20): BLAS threads only add
+# start-up and, next to another busy process, spin-wait contention (1 s of
+# simulated motion: 9.7 ms single-threaded, 17 ms with 2 threads, >200 ms with
+# 2 threads beside the running node).  Takes effect when truck_dynamics is
+# imported before numpy; an explicit OPENBLAS_NUM_THREADS wins.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .parameters import ParameterError, TruckParameters  # noqa: E402,F401
 
 __version__ = "0.1.0"
