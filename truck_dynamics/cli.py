@@ -182,7 +182,7 @@ def _save_plot(ax, path) -> None:
 
 
 # --------------------------------------------------------------------------- ROS commands
-def cmd_node(args) -> int:
+def cmd_node(args) -> int:  # reached only for "node --help" (see main)
     from .ros import run_node
 
     return run_node(args.ros_args)
@@ -193,13 +193,11 @@ def cmd_call(args) -> int:
 
     overrides = dict(parse_assignment(s) for s in (args.set or []))
     lo, hi = _speed_range(args)
-    r = call_critical_speed(args.model or "", overrides, lo or 0.0, hi or 0.0, timeout=args.timeout)
+    r = call_critical_speed(args.model or "", overrides, lo, hi, timeout=args.timeout)
     if args.json:
         _print_json(r)
     else:
-        if not r.get("success", False):
-            raise UsageError(f"the node refused: {r.get('message')}")
-        print(r.get("message") or json.dumps(r))
+        print(r.get("summary") or r.get("message"))
     return 0
 
 
@@ -343,6 +341,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["node"] and not set(argv[1:2]) & {"-h", "--help"}:
+        # everything after "node" belongs to ROS (argparse would take "--ros-args" as its own)
+        from .ros import run_node
+
+        try:
+            return int(run_node(argv[1:]) or 0)
+        except KeyboardInterrupt:
+            return 130
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
@@ -351,14 +358,13 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
-    except Exception as exc:  # a ROS client timing out, a broken file, ...
-        name = type(exc).__name__
-        if name.endswith(("Error", "Timeout", "NotAvailable")) and not isinstance(exc, (TypeError, AttributeError,
-                                                                                         NameError, KeyError)):
+    except Exception as exc:
+        # a ROS client that found no node, timed out or was refused: one line too
+        clients = sys.modules.get("truck_dynamics.ros.clients")
+        if clients is not None and isinstance(exc, clients.ClientError):
             print(f"truck-dynamics {args.command}: error: {exc}", file=sys.stderr)
             return 2
         raise
-
 
 if __name__ == "__main__":
     sys.exit(main())

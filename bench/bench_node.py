@@ -1,0 +1,305 @@
+"""Benchmark of the truck_sim node: real-time physics, publishing, recording, service load.
+
+Runs the node (``python -m truck_dynamics.ros.node``, physics 1 kHz, publishing 200 Hz,
+recording on) for ``--duration`` seconds in two scenarios,
+
+* ``alone``: only a subscriber;
+* ``load``: the same while ``--clients`` processes call ``/truck/compute_critical_speed``
+  in a loop (each with its own DDS participant),
+
+and prints a markdown table: physics steps achieved vs requested and missed deadlines
+(from ``/diagnostics``, differences over the measurement window), JointState messages
+received vs expected, publish-to-receive latency percentiles (receive time minus
+header stamp, both the system clock of this machine), V_cr calls served, and the CPU
+time of the node.
+
+Network rule: everything runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in its
+own ``ROS_DOMAIN_ID`` (default 77) with logs in a temporary folder.
+
+Usage::
+
+    .venv/bin/python bench/bench_node.py --duration 60
+    .venv/bin/python bench/bench_node.py --duration 15 --scenarios alone load
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PYTHON = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() \
+    else sys.executable
+CONFIG = ROOT / "config" / "truck.yaml"
+
+
+def _env(domain: int, log_dir: str) -> dict:
+    env = dict(os.environ)
+    env.update({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_DOMAIN_ID": str(domain),
+                "ROS_LOG_DIR": log_dir, "ROS_HOME": log_dir, "PYTHONUNBUFFERED": "1"})
+    return env
+
+
+def _apply_env(domain: int, log_dir: str) -> None:
+    os.environ.update(_env(domain, log_dir))
+
+
+def _percentile(sorted_values, q):
+    if not sorted_values:
+        return float("nan")
+    k = min(len(sorted_values) - 1, max(0, int(round(q / 100.0 * (len(sorted_values) - 1)))))
+    return sorted_values[k]
+
+
+def _cpu_seconds(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+# ------------------------------------------------------------------------------------
+# load clients (separate processes)
+# ------------------------------------------------------------------------------------
+def _client_loop(index, domain, log_dir, stop, started, calls, errors, lat_sum):
+    _apply_env(domain, log_dir)
+    sys.path.insert(0, str(ROOT))
+    from truck_dynamics.ros.clients import ClientError, TruckClient
+
+    overrides = [{}, {"conicity": 0.1}, {"conicity": 0.2}, {"K_px": 1e6}, {"W": 6e4}]
+    with TruckClient(wait=30.0) as c:
+        first = True
+        k = 0
+        while not stop.is_set():
+            t = time.perf_counter()
+            try:
+                c.critical_speed(overrides=overrides[(index + k) % len(overrides)], timeout=30.0)
+            except ClientError:
+                with errors.get_lock():
+                    errors.value += 1
+                continue
+            finally:
+                k += 1
+            dt = time.perf_counter() - t
+            if first:
+                with started.get_lock():
+                    started.value += 1
+                first = False
+            if not stop.is_set():
+                with calls.get_lock():
+                    calls.value += 1
+                    lat_sum.value += dt
+
+
+# ------------------------------------------------------------------------------------
+# one scenario
+# ------------------------------------------------------------------------------------
+def run_scenario(name: str, args, log_dir: str, record_root: Path) -> dict:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import JointState
+    from truck_dynamics.ros.clients import TruckClient
+    from truck_dynamics_interfaces.msg import TruckState
+
+    domain = args.domain + (0 if name == "alone" else 1)
+    _apply_env(domain, log_dir)
+    record_dir = record_root / name
+    cmd = [PYTHON, "-m", "truck_dynamics.ros.node", "--ros-args", "--params-file", str(CONFIG),
+           "-p", f"physics_rate_hz:={float(args.physics_rate)}",
+           "-p", f"publish_rate_hz:={float(args.publish_rate)}",
+           "-p", "record:=true", "-p", f"record_dir:={record_dir}"]
+    node = subprocess.Popen(cmd, cwd=str(ROOT), env=_env(domain, log_dir), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    out_lines: list = []
+    reader = threading.Thread(target=lambda: out_lines.extend(line.rstrip() for line in node.stdout),
+                              daemon=True)
+    reader.start()
+
+    procs, stop = [], None
+    result = {"scenario": name, "clients": 0}
+    try:
+        lat_js: list = []
+        diags: list = []
+        js_count = [0]
+        measuring = [False]
+
+        def on_js(msg):
+            if measuring[0]:
+                now = time.time_ns()
+                lat_js.append((now - (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)) * 1e-6)
+                js_count[0] += 1
+
+        def on_diag(msg):
+            if measuring[0]:
+                vals = {s.name: {kv.key: kv.value for kv in s.values} for s in msg.status}
+                diags.append((time.monotonic(), vals))
+
+        ts_seen = []
+        with TruckClient(wait=30.0) as sub:
+            sub.node.create_subscription(JointState, "/truck/wheelset_states", on_js, 1000)
+            sub.node.create_subscription(TruckState, "/truck/state",
+                                         lambda m: ts_seen.append(m.step) if len(ts_seen) < 2 else None, 1000)
+            sub.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
+            end = time.monotonic() + 30
+            while not ts_seen and time.monotonic() < end:
+                if node.poll() is not None:
+                    raise RuntimeError("node exited:\n" + "\n".join(out_lines))
+                sub.spin_for(0.1)
+            if not ts_seen:
+                raise RuntimeError("no /truck/state from the node within 30 s")
+
+            if name == "load":
+                ctx = mp.get_context("spawn")
+                stop = ctx.Event()
+                started = ctx.Value("i", 0)
+                calls = ctx.Value("i", 0)
+                errors = ctx.Value("i", 0)
+                lat_sum = ctx.Value("d", 0.0)
+                for i in range(args.clients):
+                    p = ctx.Process(target=_client_loop,
+                                    args=(i, domain, log_dir, stop, started, calls, errors, lat_sum),
+                                    daemon=True)
+                    p.start()
+                    procs.append(p)
+                end = time.monotonic() + 60
+                while started.value < args.clients and time.monotonic() < end:
+                    sub.spin_for(0.2)
+                result["clients"] = started.value
+            sub.spin_for(1.0)          # settle; drain queued messages
+            if name == "load":
+                with calls.get_lock():
+                    calls.value = 0
+                    lat_sum.value = 0.0
+            cpu0 = _cpu_seconds(node.pid)
+            measuring[0] = True
+            t0 = time.monotonic()
+            sub.spin_for(args.duration)
+            measuring[0] = False
+            elapsed = time.monotonic() - t0
+            cpu1 = _cpu_seconds(node.pid)
+            if name == "load":
+                result["vcr_calls"] = calls.value
+                result["vcr_errors"] = errors.value
+                result["vcr_rate"] = calls.value / elapsed
+                result["vcr_mean_ms"] = 1e3 * lat_sum.value / calls.value if calls.value else float("nan")
+                stop.set()
+    finally:
+        for p in procs:
+            p.join(15)
+            if p.is_alive():
+                p.kill()
+        if node.poll() is None:
+            node.send_signal(signal.SIGINT)
+            try:
+                node.wait(30)
+            except subprocess.TimeoutExpired:
+                node.kill()
+        reader.join(5)
+    result["exit_code"] = node.returncode
+    result["node_output_tail"] = out_lines[-6:]
+    result["elapsed"] = elapsed
+    result["cpu_pct"] = 100.0 * (cpu1 - cpu0) / elapsed
+    expected = args.publish_rate * elapsed
+    result["js_received"] = js_count[0]
+    result["js_expected"] = expected
+    lat = sorted(lat_js)
+    for q in (50, 90, 99):
+        result[f"p{q}"] = _percentile(lat, q)
+    result["max"] = lat[-1] if lat else float("nan")
+    if len(diags) >= 2:
+        (ta, a), (tb, b) = diags[0], diags[-1]
+        pa, pb = a["truck_sim: physics"], b["truck_sim: physics"]
+
+        def d(key):
+            return int(pb[key]) - int(pa[key])
+
+        result["steps_achieved"] = d("steps achieved")
+        result["steps_requested"] = d("steps requested")
+        result["steps_dropped"] = d("steps dropped")
+        result["late_ticks"] = d("missed deadlines (ticks needing > 1 step)")
+        result["overruns"] = d("overruns (ticks over the catch-up cap)")
+        result["ticks"] = d("timer ticks")
+        result["diag_span"] = tb - ta
+        rec = b["truck_sim: recording"]
+        result["rec_written"] = rec.get("messages written")
+        result["rec_dropped"] = rec.get("messages dropped")
+    return result
+
+
+def _fmt(v, spec=".1f"):
+    if v is None:
+        return "-"
+    try:
+        return format(v, spec)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def table(results, args) -> str:
+    rows = [
+        "| scenario | V_cr clients | physics steps achieved / requested | missed deadlines (ticks > 1 step) "
+        "| overruns / dropped steps | JointState received / expected | latency p50 / p90 / p99 / max [ms] "
+        "| V_cr calls served | node CPU |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        ach, req = r.get("steps_achieved"), r.get("steps_requested")
+        pct = f" ({100.0 * ach / req:.2f} %)" if ach is not None and req else ""
+        ticks = r.get("ticks")
+        late = r.get("late_ticks")
+        late_txt = f"{late} of {ticks} ticks ({100.0 * late / ticks:.1f} %)" if late is not None and ticks else "-"
+        vcr = (f"{r['vcr_calls']} ({r['vcr_rate']:.1f}/s, mean {r['vcr_mean_ms']:.0f} ms"
+               f"{', errors ' + str(r['vcr_errors']) if r.get('vcr_errors') else ''})") if "vcr_calls" in r else "-"
+        rows.append(
+            f"| {r['scenario']} | {r['clients']} | {ach} / {req}{pct} | {late_txt} "
+            f"| {r.get('overruns', '-')} / {r.get('steps_dropped', '-')} "
+            f"| {r['js_received']} / {r['js_expected']:.0f} ({100.0 * r['js_received'] / r['js_expected']:.1f} %) "
+            f"| {_fmt(r['p50'], '.2f')} / {_fmt(r['p90'], '.2f')} / {_fmt(r['p99'], '.2f')} / {_fmt(r['max'], '.2f')} "
+            f"| {vcr} | {r['cpu_pct']:.0f} % |")
+    head = (f"truck_sim benchmark: physics {args.physics_rate:g} Hz, publishing {args.publish_rate:g} Hz, "
+            f"recording on, {args.duration:g} s per scenario, {os.cpu_count()} CPUs\n\n")
+    return head + "\n".join(rows)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="measurement window per scenario [s]")
+    ap.add_argument("--physics-rate", type=float, default=1000.0)
+    ap.add_argument("--publish-rate", type=float, default=200.0)
+    ap.add_argument("--clients", type=int, default=10, help="V_cr client processes in the 'load' scenario")
+    ap.add_argument("--scenarios", nargs="+", default=["alone", "load"], choices=["alone", "load"])
+    ap.add_argument("--domain", type=int, default=77, help="ROS_DOMAIN_ID (load uses +1)")
+    ap.add_argument("--keep", action="store_true", help="keep the recordings (printed path)")
+    args = ap.parse_args(argv)
+
+    tmp = Path(tempfile.mkdtemp(prefix="truck_bench_"))
+    log_dir = str(tmp / "log")
+    _apply_env(args.domain, log_dir)
+    sys.path.insert(0, str(ROOT))
+    results = []
+    for name in args.scenarios:
+        print(f"[bench] scenario {name}: {args.duration:g} s ...", file=sys.stderr, flush=True)
+        r = run_scenario(name, args, log_dir, tmp / "recordings")
+        if r["exit_code"] != 0:
+            print(f"[bench] node exit code {r['exit_code']}:\n" + "\n".join(r["node_output_tail"]),
+                  file=sys.stderr)
+        results.append(r)
+    print(table(results, args))
+    if args.keep:
+        print(f"\nrecordings: {tmp / 'recordings'}")
+    else:
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0 if all(r["exit_code"] == 0 for r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""Shared fixtures: localhost-only DDS, one ROS domain per test module, a real node process.
+
+Network rule: every process started here (and this one) runs with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_LOG_DIR`` in a temporary
+folder, so no DDS traffic leaves the machine and no logs land in the home folder.
+
+A test module that starts a node sets ``ROS_DOMAIN_ID = <n>`` at module level
+(distinct per module); ``node_params`` (module scope, overridable) adds ``-p``
+settings to the node's command line.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import zlib
+from pathlib import Path
+
+import pytest
+
+import truck_dynamics  # noqa: F401  (before numpy: single-threaded BLAS, see truck_dynamics/__init__.py)
+
+ROOT = Path(__file__).resolve().parents[1]
+PYTHON = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() \
+    else sys.executable
+CONFIG = ROOT / "config" / "truck.yaml"
+
+# -- the network rule, for this process and everything it starts ---------------------
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+_LOG_ROOT = Path(tempfile.mkdtemp(prefix="truck_dynamics_test_ros_"))
+os.environ["ROS_LOG_DIR"] = str(_LOG_ROOT / "log")
+os.environ["ROS_HOME"] = str(_LOG_ROOT / "home")
+
+
+def ros_env(domain_id: int, **extra) -> dict:
+    """Environment of a child process: localhost DDS, this domain, logs in tmp."""
+    env = dict(os.environ)
+    env.update({
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "ROS_DOMAIN_ID": str(int(domain_id)),
+        "ROS_LOG_DIR": os.environ["ROS_LOG_DIR"],
+        "ROS_HOME": os.environ["ROS_HOME"],
+        "PYTHONUNBUFFERED": "1",
+        "RCUTILS_COLORIZED_OUTPUT": "0",
+    })
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+class NodeProcess:
+    """``python -m truck_dynamics.ros.node`` as a child process.
+
+    Parameters
+    ----------
+    domain_id : int
+    params : dict
+        ``-p name:=value`` additions to ``--params-file config/truck.yaml``.
+    record_dir : path
+    """
+
+    def __init__(self, domain_id: int, params: dict, record_dir: Path, cwd: Path):
+        self.domain_id = int(domain_id)
+        self.record_dir = Path(record_dir)
+        p = {"record_dir": str(self.record_dir)}
+        p.update(params)
+        self.cmd = [PYTHON, "-m", "truck_dynamics.ros.node", "--ros-args", "--params-file", str(CONFIG)]
+        for k, v in p.items():
+            self.cmd += ["-p", f"{k}:={_param_text(v)}"]
+        self._lines: list[str] = []
+        self.proc = subprocess.Popen(self.cmd, cwd=str(cwd), env=ros_env(self.domain_id),
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.started = time.time()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.returncode = None
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self._lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self._lines)
+
+    def wait_for_log(self, text: str, timeout: float = 20.0) -> str:
+        """The first output line containing ``text`` (fails if the process exits first)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self._lines):
+                if text in line:
+                    return line
+            if self.proc.poll() is not None:
+                time.sleep(0.2)
+                raise AssertionError(f"node exited with {self.proc.returncode} before logging "
+                                     f"{text!r}:\n{self.output}")
+            time.sleep(0.05)
+        raise AssertionError(f"node did not log {text!r} within {timeout} s:\n{self.output}")
+
+    @property
+    def record_path(self) -> Path:
+        line = self.wait_for_log("recording to ")
+        return Path(line.split("recording to ", 1)[1].strip())
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 20.0) -> int:
+        """Send ``sig``, wait for the exit; returns the exit code (idempotent)."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+                raise AssertionError(f"node did not exit within {timeout} s of {sig!r}:\n{self.output}")
+        self._reader.join(5)
+        if self.returncode is None:
+            self.returncode = self.proc.returncode
+        return self.returncode
+
+
+@pytest.fixture(scope="module")
+def ros_domain(request) -> int:
+    """The module's ``ROS_DOMAIN_ID`` (module attribute, else derived from its name: 100-199)."""
+    explicit = getattr(request.module, "ROS_DOMAIN_ID", None)
+    if explicit is not None:
+        return int(explicit)
+    return 100 + zlib.crc32(request.module.__name__.encode()) % 100
+
+
+@pytest.fixture(scope="module")
+def node_params() -> dict:
+    """Extra ``-p`` settings of the module's node (override in a module)."""
+    return {}
+
+
+@pytest.fixture(scope="module")
+def ros_client(ros_domain):
+    """A :class:`truck_dynamics.ros.clients.TruckClient` in the module's domain."""
+    from truck_dynamics.ros.clients import TruckClient
+
+    with TruckClient(domain_id=ros_domain) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def node_process(ros_domain, node_params, tmp_path_factory):
+    """The node running in the module's domain, ready (first TruckState received).
+
+    Stopped with SIGINT at the end of the module; the exit must be clean (code 0).
+    A test may stop it earlier with ``node_process.stop()``.
+    """
+    from truck_dynamics_interfaces.msg import TruckState
+    from truck_dynamics.ros.clients import TruckClient
+
+    record_dir = tmp_path_factory.mktemp("recordings")
+    node = NodeProcess(ros_domain, node_params, record_dir, cwd=tmp_path_factory.mktemp("cwd"))
+    try:
+        got = []
+        with TruckClient(domain_id=ros_domain) as probe:
+            probe.node.create_subscription(TruckState, "/truck/state", got.append, 10)
+            end = time.monotonic() + 30.0
+            while not got and time.monotonic() < end:
+                if node.proc.poll() is not None:
+                    raise AssertionError(f"node exited with {node.proc.returncode}:\n{node.output}")
+                probe.spin_for(0.1)
+        assert got, f"no /truck/state within 30 s of start:\n{node.output}"
+        yield node
+    finally:
+        code = node.stop()
+    assert code == 0, f"node exit code {code} after SIGINT:\n{node.output}"
+    assert "Traceback" not in node.output, node.output
+
+
+@pytest.fixture
+def start_node(ros_domain, tmp_path):
+    """Factory for extra node processes (stopped at the end of the test)."""
+    started = []
+
+    def start(domain_id=None, params=None, record_dir=None):
+        node = NodeProcess(ros_domain if domain_id is None else domain_id, params or {},
+                           record_dir or tmp_path / f"rec{len(started)}", cwd=tmp_path)
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        if node.proc.poll() is None:
+            node.proc.kill()
+            node.proc.wait(5)

@@ -1,0 +1,522 @@
+"""Thin rclpy clients of the ``truck_sim`` node, for the command line and the tests.
+
+Every function opens its own rclpy context (no global ``rclpy.init``), waits for the
+service at most ``min(wait, timeout)`` seconds (``wait`` defaults to 10 s: service
+discovery across processes takes 2-3 s, so do not pass a ``timeout`` much below
+that), then for the answer at most ``timeout`` seconds, and closes the context again.  Failures raise a :class:`ClientError` subclass whose message is one line that
+can be printed as it is::
+
+    try:
+        print(call_critical_speed(overrides={"conicity": 0.2})["critical_speed_kmh"])
+    except ClientError as exc:
+        sys.exit(f"truck-dynamics: {exc}")
+
+For many calls (benchmarks) use one :class:`TruckClient` instead of the functions.
+DDS discovery is restricted to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE``
+defaults to ``LOCALHOST`` when unset); the domain is the environment's
+``ROS_DOMAIN_ID``.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+from typing import Any, Mapping, Optional, Sequence
+
+from ..parameters import ParameterError
+from ..stability import DEFAULT_SPEED_RANGE
+from . import conversions as conv
+from .params import coerce_value
+
+__all__ = [
+    "ClientError",
+    "NodeUnavailableError",
+    "ServiceTimeoutError",
+    "RequestRejectedError",
+    "UnknownParameterError",
+    "TopicUnavailableError",
+    "TruckClient",
+    "call_critical_speed",
+    "call_reset",
+    "call_perturb",
+    "param_get",
+    "param_set",
+    "param_list",
+    "param_describe",
+    "echo",
+    "DEFAULT_NODE",
+    "DEFAULT_WAIT",
+]
+
+DEFAULT_NODE = "/truck_sim"
+#: Longest wait for a service to appear [s].
+DEFAULT_WAIT = 10.0
+_ids = itertools.count()
+
+
+class ClientError(RuntimeError):
+    """A call to the node failed; ``str(exc)`` is a one-line explanation."""
+
+
+class NodeUnavailableError(ClientError):
+    """The service (and so probably the node) is not there."""
+
+
+class ServiceTimeoutError(ClientError):
+    """The service exists but did not answer in time."""
+
+
+class RequestRejectedError(ClientError):
+    """The node answered ``success = false``; the message is the node's reason."""
+
+
+class UnknownParameterError(ClientError):
+    """The node has no parameter of that name."""
+
+
+class TopicUnavailableError(ClientError):
+    """Nobody publishes the topic."""
+
+
+def _domain_text() -> str:
+    return f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}"
+
+
+class TruckClient:
+    """One rclpy context + node for calling ``truck_sim`` repeatedly.
+
+    Parameters
+    ----------
+    node_name : str
+        Fully qualified name of the simulation node (for the parameter services).
+    wait : float
+        Longest wait for each service to appear [s].
+    domain_id : int, optional
+        ROS domain (default: the environment's ``ROS_DOMAIN_ID``).
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, node_name: str = DEFAULT_NODE, wait: float = DEFAULT_WAIT,
+                 domain_id: Optional[int] = None):
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.target = node_name if node_name.startswith("/") else "/" + node_name
+        self.wait = float(wait)
+        self._context = Context()
+        rclpy.init(args=[], context=self._context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = rclpy.create_node(f"truck_dynamics_client_{os.getpid()}_{next(_ids)}",
+                                          context=self._context, start_parameter_services=False,
+                                          enable_rosout=False)
+            self._executor = SingleThreadedExecutor(context=self._context)
+            self._executor.add_node(self.node)
+        except Exception:
+            rclpy.try_shutdown(context=self._context)
+            raise
+        self._clients: dict = {}
+
+    # -- plumbing ---------------------------------------------------------------------
+    def close(self) -> None:
+        import rclpy
+
+        if self._context is None:
+            return
+        try:
+            self._executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
+
+    def __enter__(self) -> "TruckClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def spin_for(self, seconds: float) -> None:
+        """Process callbacks (subscriptions) for ``seconds``."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            self._executor.spin_once(timeout_sec=min(left, 0.1))
+
+    def call(self, srv_type, service: str, request, timeout: float = 10.0):
+        """Call ``service`` and return the response.
+
+        Raises
+        ------
+        NodeUnavailableError, ServiceTimeoutError
+        """
+        cli = self._clients.get(service)
+        if cli is None:
+            cli = self._clients[service] = self.node.create_client(srv_type, service)
+        if not cli.service_is_ready():
+            if not cli.wait_for_service(timeout_sec=self.wait):
+                raise NodeUnavailableError(
+                    f"service {service} is not available after {self.wait:g} s: is the truck_sim node "
+                    f"running in this ROS domain ({_domain_text()})?")
+        future = cli.call_async(request)
+        end = time.monotonic() + timeout
+        while not future.done():
+            left = end - time.monotonic()
+            if left <= 0:
+                cli.remove_pending_request(future)
+                raise ServiceTimeoutError(f"service {service} did not answer within {timeout:g} s")
+            self._executor.spin_once(timeout_sec=min(left, 0.1))
+        exc = future.exception()
+        if exc is not None:
+            raise ClientError(f"service {service} failed: {exc}")
+        return future.result()
+
+    # -- truck services ---------------------------------------------------------------
+    def critical_speed(self, model: str = "", overrides: Optional[Mapping[str, float]] = None,
+                       v_min: Optional[float] = None, v_max: Optional[float] = None,
+                       timeout: float = 10.0) -> dict:
+        """See :func:`call_critical_speed`."""
+        from truck_dynamics_interfaces.srv import ComputeCriticalSpeed
+
+        req = ComputeCriticalSpeed.Request()
+        req.model = model or ""
+        names, values = [], []
+        for k, v in (overrides or {}).items():
+            try:
+                values.append(float(v))
+            except (TypeError, ValueError):
+                raise ParameterError(f"{k}: expected a number, got {v!r}") from None
+            names.append(str(k))
+        req.names, req.values = names, values
+        req.speed_min = float(v_min) if v_min else 0.0
+        req.speed_max = float(v_max) if v_max else 0.0
+        resp = self.call(ComputeCriticalSpeed, "/truck/compute_critical_speed", req, timeout)
+        if not resp.success:
+            raise RequestRejectedError(resp.message)
+        kind = resp.message.split(":", 1)[0] if ":" in resp.message else model
+        rng = (v_min or DEFAULT_SPEED_RANGE[0], v_max or DEFAULT_SPEED_RANGE[1])
+        out = conv.response_to_dict(resp, model=model or kind, speed_range=rng)
+        out["success"] = True
+        out["message"] = resp.message
+        out["overrides"] = dict(zip(names, values))
+        return out
+
+    def reset(self, timeout: float = 10.0) -> str:
+        from std_srvs.srv import Trigger
+
+        resp = self.call(Trigger, "/truck/reset", Trigger.Request(), timeout)
+        if not resp.success:
+            raise RequestRejectedError(resp.message)
+        return resp.message
+
+    def perturb(self, coordinate: str = "y1", displacement: float = 0.0, velocity: float = 0.0,
+                timeout: float = 10.0) -> str:
+        from truck_dynamics_interfaces.srv import Perturb
+
+        req = Perturb.Request(coordinate=coordinate, displacement=float(displacement),
+                              velocity=float(velocity))
+        resp = self.call(Perturb, "/truck/perturb", req, timeout)
+        if not resp.success:
+            raise RequestRejectedError(resp.message)
+        return resp.message
+
+    # -- parameters -------------------------------------------------------------------
+    def _psrv(self, name: str) -> str:
+        return f"{self.target}/{name}"
+
+    def list_parameters(self, timeout: float = 10.0) -> list[str]:
+        from rcl_interfaces.srv import ListParameters
+
+        resp = self.call(ListParameters, self._psrv("list_parameters"), ListParameters.Request(), timeout)
+        return sorted(resp.result.names)
+
+    def get_parameters(self, names: Sequence[str] = (), timeout: float = 10.0) -> dict:
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        names = list(names) or self.list_parameters(timeout)
+        resp = self.call(GetParameters, self._psrv("get_parameters"), GetParameters.Request(names=names),
+                         timeout)
+        if len(resp.values) != len(names):       # any undeclared name empties the answer
+            known = set(self.list_parameters(timeout))
+            unknown = [n for n in names if n not in known]
+            raise UnknownParameterError(
+                f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} of {self.target}")
+        return {n: parameter_value_to_python(v) for n, v in zip(names, resp.values)}
+
+    def describe_parameters(self, names: Sequence[str] = (), timeout: float = 10.0) -> dict:
+        from rcl_interfaces.srv import DescribeParameters
+        from rclpy.parameter import Parameter
+
+        names = list(names) or self.list_parameters(timeout)
+        resp = self.call(DescribeParameters, self._psrv("describe_parameters"),
+                         DescribeParameters.Request(names=names), timeout)
+        if len(resp.descriptors) != len(names):
+            known = set(self.list_parameters(timeout))
+            unknown = [n for n in names if n not in known]
+            raise UnknownParameterError(f"unknown parameter(s) {', '.join(unknown)} of {self.target}")
+        out = {}
+        for n, d in zip(names, resp.descriptors):
+            rng = None
+            if d.floating_point_range:
+                rng = [d.floating_point_range[0].from_value, d.floating_point_range[0].to_value]
+            elif d.integer_range:
+                rng = [d.integer_range[0].from_value, d.integer_range[0].to_value]
+            out[n] = {"type": Parameter.Type(d.type).name.lower(), "description": d.description,
+                      "constraints": d.additional_constraints, "read_only": bool(d.read_only),
+                      "range": rng}
+        return out
+
+    def set_parameters(self, assignments: Mapping[str, Any], timeout: float = 10.0) -> list:
+        """See :func:`param_set`."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        declared = set(self.list_parameters(timeout))
+        wanted = [n for n in assignments if n in declared]
+        known = {n: d["type"] for n, d in self.describe_parameters(wanted, timeout).items()} if wanted else {}
+        results: list = [None] * len(assignments)
+        to_send, slots = [], []
+        for k, (name, value) in enumerate(assignments.items()):
+            try:
+                typed = _typed_value(known.get(name), name, value)
+            except ParameterError as exc:
+                results[k] = (name, False, str(exc))
+                continue
+            to_send.append(Parameter(name, value=typed).to_parameter_msg())
+            slots.append(k)
+        if to_send:
+            resp = self.call(SetParameters, self._psrv("set_parameters"),
+                             SetParameters.Request(parameters=to_send), timeout)
+            for k, msg, r in zip(slots, to_send, resp.results):
+                results[k] = (msg.name, bool(r.successful), r.reason)
+        return results
+
+
+def _typed_value(type_name: Optional[str], name: str, value: Any) -> Any:
+    """``value`` as the parameter's type (``'100'`` -> ``100.0`` for a double)."""
+    if type_name == "double":
+        return _to(float, name, value)
+    if type_name == "integer":
+        return _to(int, name, value)
+    if type_name == "bool":
+        return _to(bool, name, value)
+    if type_name == "string":
+        return str(value)
+    if type_name is None:                    # unknown to the node: our best guess, it will refuse
+        try:
+            return coerce_value(name, value) if not isinstance(value, str) else _guess(value)
+        except ParameterError:
+            return str(value)
+    return value
+
+
+def _to(kind, name, value):
+    from .params import _to_type
+    return _to_type(kind, value, name)
+
+
+def _guess(text: str) -> Any:
+    t = text.strip()
+    if t.lower() in ("true", "false"):
+        return t.lower() == "true"
+    try:
+        return float(t)
+    except ValueError:
+        return t
+
+
+# ----------------------------------------------------------------------------------
+# one-shot functions (the command line)
+# ----------------------------------------------------------------------------------
+def _bounded(wait: float, timeout: Optional[float]) -> float:
+    """Discovery wait of a one-shot call: at most ``wait``, at most ``timeout``."""
+    return wait if timeout is None else max(0.1, min(wait, timeout))
+
+
+def call_critical_speed(model: str = "", overrides: Optional[Mapping[str, float]] = None,
+                        v_min: Optional[float] = None, v_max: Optional[float] = None,
+                        timeout: float = 10.0, *, wait: float = DEFAULT_WAIT) -> dict:
+    """V_cr from the running node (``/truck/compute_critical_speed``).
+
+    Parameters
+    ----------
+    model : str
+        ``'10dof'``, ``'6dof'`` or ``''`` (the node's model).
+    overrides : mapping, optional
+        ``{name: value}`` on top of the node's current parameters (the node's own
+        parameters are not changed).
+    v_min, v_max : float, optional
+        Search range [m/s]; ``None``/0 = the core's default.
+    timeout : float
+        Longest wait for the answer [s] (after the service was found).
+
+    Returns
+    -------
+    dict
+        The keys of ``CriticalSpeedResult.to_dict()`` (``model``,
+        ``critical_speed_m_s``, ``critical_speed_kmh``, ``hunting_frequency_hz``,
+        ``unstable_at_all_speeds``, ``stable_in_search_range``, ``mode``
+        ``{name: [amplitude, phase_deg]}``, ``speed_range_m_s``) plus ``summary`` (the
+        core's one-line summary, also as ``message``), ``success`` (True) and
+        ``overrides``.
+
+    Raises
+    ------
+    RequestRejectedError
+        Invalid override / model / range (message from the node, names the parameter).
+    NodeUnavailableError, ServiceTimeoutError
+    """
+    with TruckClient(wait=_bounded(wait, timeout)) as c:
+        return c.critical_speed(model, overrides, v_min, v_max, timeout)
+
+
+def call_reset(timeout: float = 10.0, *, wait: float = DEFAULT_WAIT) -> str:
+    """``/truck/reset``; returns the node's message."""
+    with TruckClient(wait=_bounded(wait, timeout)) as c:
+        return c.reset(timeout)
+
+
+def call_perturb(coordinate: str = "y1", displacement: float = 0.0, velocity: float = 0.0,
+                 timeout: float = 10.0, *, wait: float = DEFAULT_WAIT) -> str:
+    """``/truck/perturb``; returns the node's message."""
+    with TruckClient(wait=_bounded(wait, timeout)) as c:
+        return c.perturb(coordinate, displacement, velocity, timeout)
+
+
+def param_get(names: Sequence[str] = (), timeout: float = 10.0, *, node: str = DEFAULT_NODE,
+              wait: float = DEFAULT_WAIT) -> dict:
+    """``{name: value}`` of the node's parameters (all when ``names`` is empty).
+
+    Raises
+    ------
+    UnknownParameterError
+        A name the node does not have (named in the message).
+    """
+    with TruckClient(node, wait=_bounded(wait, timeout)) as c:
+        return c.get_parameters(list(names), timeout)
+
+
+def param_set(assignments: Mapping[str, Any], timeout: float = 10.0, *, node: str = DEFAULT_NODE,
+              wait: float = DEFAULT_WAIT) -> list:
+    """Set parameters; one result per assignment, in order.
+
+    Values may be strings as typed by a user: they are converted to the
+    parameter's type first (``'100'`` -> ``100.0`` for a double).  Each parameter
+    is set on its own (``/truck_sim/set_parameters``), so a rejected one does not
+    stop the others.
+
+    Returns
+    -------
+    list of (name, successful, reason)
+        ``reason`` is the node's (or the local conversion's) explanation, naming
+        the parameter, when ``successful`` is False.
+    """
+    with TruckClient(node, wait=_bounded(wait, timeout)) as c:
+        return c.set_parameters(dict(assignments), timeout)
+
+
+def param_list(timeout: float = 10.0, *, node: str = DEFAULT_NODE, wait: float = DEFAULT_WAIT) -> list:
+    """Sorted names of the node's parameters."""
+    with TruckClient(node, wait=_bounded(wait, timeout)) as c:
+        return c.list_parameters(timeout)
+
+
+def param_describe(names: Sequence[str] = (), timeout: float = 10.0, *, node: str = DEFAULT_NODE,
+                   wait: float = DEFAULT_WAIT) -> dict:
+    """``{name: {type, description, constraints, read_only, range}}``."""
+    with TruckClient(node, wait=_bounded(wait, timeout)) as c:
+        return c.describe_parameters(list(names), timeout)
+
+
+def echo(topic: str, count: int = 0, timeout: Optional[float] = 10.0, as_json: bool = False, *,
+         out=None, wait: float = DEFAULT_WAIT) -> int:
+    """Print messages of ``topic`` as they arrive (YAML like ``ros2 topic echo``, or JSON lines).
+
+    Parameters
+    ----------
+    topic : str
+    count : int
+        Stop after this many messages; 0 = until Ctrl-C (or ``timeout``).
+    timeout : float, optional
+        Give up when nothing arrives for this long [s] (before the first message and
+        between messages); ``None`` = wait forever.
+    as_json : bool
+        One JSON object per line instead of YAML documents.
+    out : file, optional
+        Where to print (default ``sys.stdout``).
+    wait : float
+        Longest wait for a publisher of ``topic`` to appear [s] (at most ``timeout``).
+
+    Returns
+    -------
+    int
+        0 when ``count`` messages were printed (with ``count = 0``: when at least one
+        was, before Ctrl-C or the timeout); 1 otherwise.
+
+    Raises
+    ------
+    TopicUnavailableError
+        Nobody publishes ``topic`` within ``wait`` seconds.
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    out = out or sys.stdout
+    topic = topic if topic.startswith("/") else "/" + topic
+    start = time.monotonic()
+    received = [0]
+    last = [start]
+    with TruckClient(wait=wait) as c:
+        type_name = None
+        look = wait if timeout is None else min(wait, timeout)
+        while type_name is None:
+            for name, types in c.node.get_topic_names_and_types():
+                if name == topic and types:
+                    type_name = types[0]
+            if type_name is None:
+                if time.monotonic() - start > look:
+                    raise TopicUnavailableError(
+                        f"nobody publishes {topic} (waited {look:.0f} s, {_domain_text()})")
+                c.spin_for(0.1)
+        msg_type = conv.import_message_type(type_name)
+        infos = c.node.get_publishers_info_by_topic(topic)
+        reliable = bool(infos) and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT)
+
+        def on_msg(msg):
+            if count and received[0] >= count:
+                return
+            received[0] += 1
+            last[0] = time.monotonic()
+            if as_json:
+                print(json.dumps(conv.message_to_dict(msg), allow_nan=False, default=str), file=out, flush=True)
+            else:
+                print(conv.message_to_yaml(msg), file=out, flush=True)
+
+        c.node.create_subscription(msg_type, topic, on_msg, qos)
+        last[0] = time.monotonic()
+        try:
+            while not (count and received[0] >= count):
+                if timeout is not None and time.monotonic() - last[0] >= timeout:
+                    print(f"echo: nothing on {topic} for {timeout:g} s ({received[0]} messages printed)",
+                          file=sys.stderr)
+                    break
+                c.spin_for(0.05)
+        except KeyboardInterrupt:
+            pass
+        except BrokenPipeError:              # `... | head`: the reader is gone, stop quietly
+            if out is sys.stdout:
+                try:
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                except OSError:
+                    pass
+            return 0
+    if count:
+        return 0 if received[0] >= count else 1
+    return 0 if received[0] else 1

@@ -1,0 +1,818 @@
+"""The ``truck_sim`` ROS 2 node: wiring only, the physics stays in the core.
+
+Run with ``python -m truck_dynamics.ros.node --ros-args --params-file config/truck.yaml``
+(or :func:`run_node` from the command line tool).
+
+Parameters
+    Every row of :data:`truck_dynamics.parameters.PARAMETER_TABLE` (double, with its
+    unit in the description and a ``FloatingPointRange``) and the node settings of
+    :data:`truck_dynamics.ros.params.NODE_SETTINGS`.  A set request is checked by the
+    core's rules (``TruckParameters.with_updates``, speed finite and > 0, known model,
+    initial coordinate of the model); a rejected request leaves the simulation
+    untouched and returns the reason.  Accepted changes take effect before the next
+    physics step: the speed through ``Stepper.set_speed``, physical parameters and the
+    model by rebuilding the model (``build_model``) and ``Stepper.set_model`` (the state
+    is kept, unless the number of coordinates changes: then it restarts from the
+    equilibrium plus the initial perturbation).  V_cr and the spectral abscissa are
+    recomputed on a worker thread, never on the physics thread.  ``physics_rate_hz``,
+    ``publish_rate_hz``, ``record``, ``record_dir`` and ``publish_clock`` are read-only
+    (start-up only).  Integer values given for double parameters (``-p speed:=140``,
+    a set request with ``140``) are taken as doubles.
+
+Time
+    The physics timer runs at ``physics_rate_hz`` on the node clock (``/clock`` with
+    ``use_sim_time``).  Each tick the simulation catches up with the target
+    ``real_time_factor x (node-clock time elapsed since start)`` in steps of
+    ``dt = 1/physics_rate_hz``, at most :data:`MAX_CATCH_UP` steps per tick; steps
+    beyond that are dropped (the simulation falls behind real time) and counted.  A
+    tick that needed more than one step is a missed deadline (``late_ticks``), one that
+    hit the cap an overrun.  With ``publish_clock`` the node is the time source: the
+    physics timer runs on the steady clock, ``/clock`` carries the simulated time
+    (``steps x dt``) after every tick, and message stamps are that simulated time.
+
+Topics
+    ``/truck/wheelset_states`` (sensor_msgs/JointState, the 10 coordinates; the 6-DOF
+    model is mapped with ``TruckModel.to_10dof``) and ``/truck/state``
+    (truck_dynamics_interfaces/TruckState) at ``publish_rate_hz``, stamped with the
+    node clock; ``/diagnostics`` at 1 Hz; ``/clock`` with ``publish_clock``.
+
+Services
+    ``/truck/compute_critical_speed`` (overrides on top of the current parameters; the
+    node's parameters are not changed), ``/truck/reset`` (std_srvs/Trigger: equilibrium
+    plus the initial perturbation), ``/truck/perturb``.  Each service has its own
+    callback group and the executor has several threads, so a service call never
+    blocks the physics timer (they only share the GIL and a short state lock).
+
+Divergence
+    The state is never published when it is not finite.  After every tick the state is
+    checked: non-finite, a displacement ``|y|, |z| > 0.1 m`` or an angle
+    ``|phi|, |psi| > 0.5 rad`` counts as a divergence.  The node then logs an error,
+    counts the event (``/diagnostics``: ``divergence events``) and resets the state to
+    the static equilibrium (without the initial perturbation, so that a truck that
+    cannot be simulated with its parameters does not diverge again and again; use
+    ``/truck/reset`` or ``/truck/perturb`` to excite it again).  With flange contact
+    (``K_r > 0``) the hunting motion stays bounded near the flange clearance, so a
+    divergence means unusable parameters (for example ``K_r = 0`` above V_cr).
+
+Recording
+    With ``record`` every published message (and every accepted parameter change, as a
+    ``/parameter_events`` ParameterEvent) is queued to a
+    :class:`truck_dynamics.recording.McapRecorder` writing
+    ``<record_dir>/truck_sim_<UTC YYYYmmddTHHMMSSZ>.mcap`` on its own thread; log
+    times are node-clock nanoseconds.  The file is finished on shutdown (SIGINT,
+    SIGTERM, external shutdown).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import datetime as _dt
+import gc
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from typing import Optional
+
+import numpy as np
+
+from ..model import MODEL_KINDS, build_model
+from ..parameters import PARAMETER_NAMES, ParameterError, TruckParameters
+from ..simulate import Stepper
+from ..stability import KMH, critical_speed, spectral_abscissa
+from . import conversions as conv
+from .params import NODE_SETTINGS, declarations, validate
+
+__all__ = ["TruckSimNode", "main", "run_node", "NODE_NAME", "MAX_CATCH_UP", "TOPICS", "SERVICES"]
+
+NODE_NAME = "truck_sim"
+#: Most physics steps taken in one timer tick; the rest are dropped and counted.
+MAX_CATCH_UP = 50
+#: Published topics and their types.
+TOPICS = {
+    "/truck/wheelset_states": "sensor_msgs/msg/JointState",
+    "/truck/state": "truck_dynamics_interfaces/msg/TruckState",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+SERVICES = {
+    "/truck/compute_critical_speed": "truck_dynamics_interfaces/srv/ComputeCriticalSpeed",
+    "/truck/reset": "std_srvs/srv/Trigger",
+    "/truck/perturb": "truck_dynamics_interfaces/srv/Perturb",
+}
+_STATUS_PERIOD_S = 5.0
+_DIAG_PERIOD_S = 1.0
+
+from rclpy.node import Node  # noqa: E402  (after the constants: importable docs)
+
+
+def _fmt_vcr(vcr: Optional[float]) -> str:
+    if vcr is None:
+        return "none in the search range"
+    return f"{vcr / KMH:.1f} km/h ({vcr:.2f} m/s)"
+
+
+class TruckSimNode(Node):
+    """The ``truck_sim`` node (see the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        When the start-up parameters (params-file, ``-p``) are not acceptable.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+        from rclpy.clock import Clock, ClockType
+        from rclpy.event_handler import PublisherEventCallbacks
+        from rclpy.qos import QoSProfile
+
+        super().__init__(node_name, **kwargs)
+        self._log = self.get_logger()
+        self._closed = False
+        decl = declarations()
+        self._fix_integer_overrides({name for name, default, _ in decl if isinstance(default, float)})
+        self.declare_parameters("", decl)
+        self._warn_unknown_overrides({name for name, _, _ in decl})
+        values = {name: self.get_parameter(name).value for name, _, _ in decl}
+        self._params, self._settings = validate(
+            TruckParameters(), {s.name: s.default for s in NODE_SETTINGS}, values)
+        s = self._settings
+
+        # -- simulation ---------------------------------------------------------------
+        self._lock = threading.Lock()          # guards the stepper and the counters
+        self._dt = 1.0 / s["physics_rate_hz"]
+        model = build_model(self._params, s["model"])
+        self._stepper = Stepper(model, s["speed"], self._dt)
+        self._stepper.perturb(s["initial_coordinate"], s["initial_displacement"])
+        self._rtf = s["real_time_factor"]
+        self._publish_clock = bool(s["publish_clock"])
+        self._physics_clock = Clock(clock_type=ClockType.STEADY_TIME) if self._publish_clock \
+            else self.get_clock()
+        # accumulator: target sim time = sim_base + rtf * (now - t0)
+        self._t0_ns: Optional[int] = None
+        self._last_tick_ns = 0
+        self._sim_base_s = 0.0
+        self._steps_done = 0         # total since start (not reset by /truck/reset)
+        self._steps_dropped = 0
+        self._steps_requested = 0
+        self._ticks = 0
+        self._late_ticks = 0         # needed > 1 step: a missed deadline
+        self._capped_ticks = 0       # needed > MAX_CATCH_UP
+        self._divergences = 0
+        self._last_divergence = ""
+        self._published = 0
+        self._window_max_y1 = 0.0
+        self._window_contact_ticks = [0, 0]
+        self._window = {"steps": 0, "requested": 0, "late": 0, "t_ns": None, "div": 0, "dropped": 0}
+        self._status_window = {"steps": 0, "requested": 0}
+        self._callback_errors = 0
+
+        # stability (V_cr, spectral abscissa): computed off the physics thread
+        self._stab_pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="truck_stability")
+        self._stab_gen = 0
+        self._vcr_cache: dict = {}
+        self._vcr: Optional[float] = self._critical_speed(self._params, s["model"])
+        self._max_real = spectral_abscissa(model, s["speed"])
+
+        # -- recording ------------------------------------------------------------------
+        self._recorder = None
+        self._record_path = ""
+        self._record_error = ""
+        qos = QoSProfile(depth=10)
+        if s["record"]:
+            self._open_recorder(qos)
+
+        # -- ROS interfaces ------------------------------------------------------------
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rosgraph_msgs.msg import Clock as ClockMsg
+        from sensor_msgs.msg import JointState
+        from std_srvs.srv import Trigger
+
+        from truck_dynamics_interfaces.msg import TruckState
+        from truck_dynamics_interfaces.srv import ComputeCriticalSpeed, Perturb
+
+        # No QoS-event handlers on the publishers: rclpy's defaults (log an incompatible QoS)
+        # add two waitables per publisher to every executor wait, about a quarter of the
+        # node's CPU time at a 1 kHz physics timer.
+        ev = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub_js = self.create_publisher(JointState, "/truck/wheelset_states", qos, event_callbacks=ev)
+        self._pub_ts = self.create_publisher(TruckState, "/truck/state", qos, event_callbacks=ev)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos, event_callbacks=ev)
+        self._pub_clock = self.create_publisher(ClockMsg, "/clock", qos, event_callbacks=ev) \
+            if self._publish_clock else None
+        if self._recorder is not None:
+            for topic in ("/truck/wheelset_states", "/truck/state", "/diagnostics") + \
+                    (("/clock",) if self._publish_clock else ()):
+                self._recorder.add_topic(topic, TOPICS[topic], qos)
+
+        self._physics_group = MutuallyExclusiveCallbackGroup()
+        self._diag_group = MutuallyExclusiveCallbackGroup()
+        self._physics_timer = self.create_timer(self._dt, self._on_physics_tick,
+                                                callback_group=self._physics_group,
+                                                clock=self._physics_clock)
+        self._publish_timer = self.create_timer(1.0 / s["publish_rate_hz"], self._on_publish_tick,
+                                                callback_group=self._physics_group,
+                                                clock=self._physics_clock)
+        self._diag_timer = self.create_timer(_DIAG_PERIOD_S, self._on_diagnostics,
+                                             callback_group=self._diag_group, clock=self._physics_clock)
+        self._status_timer = self.create_timer(_STATUS_PERIOD_S, self._on_status,
+                                               callback_group=self._diag_group, clock=self._physics_clock)
+        self.create_service(ComputeCriticalSpeed, "/truck/compute_critical_speed", self._srv_critical_speed,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Trigger, "/truck/reset", self._srv_reset,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Perturb, "/truck/perturb", self._srv_perturb,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self._log_start()
+
+    def _check_undeclared_parameters(self, parameter_list):
+        """As rclpy's, but the error names the parameters.
+
+        rclpy 7.1.6 builds ``ParameterNotDeclaredException`` from an exhausted
+        generator, so a set request for an unknown name is refused with the reason
+        "Invalid access to undeclared parameter(s): []".
+        """
+        from rclpy.exceptions import ParameterNotDeclaredException
+
+        unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if unknown and not self._allow_undeclared_parameters:
+            raise ParameterNotDeclaredException(unknown)
+        super()._check_undeclared_parameters(parameter_list)
+
+    # ------------------------------------------------------------------------------
+    # start-up helpers
+    # ------------------------------------------------------------------------------
+    def _fix_integer_overrides(self, double_names) -> None:
+        """``-p speed:=140`` gives an INTEGER override; declare it as the double it means."""
+        from rclpy.parameter import Parameter
+
+        overrides = getattr(self, "_parameter_overrides", None)
+        if not isinstance(overrides, dict):
+            return
+        for name, p in list(overrides.items()):
+            if name in double_names and p.type_ == Parameter.Type.INTEGER:
+                overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
+
+    def _warn_unknown_overrides(self, known) -> None:
+        overrides = getattr(self, "_parameter_overrides", None) or {}
+        unknown = sorted(n for n in overrides if n not in known and n != "use_sim_time"
+                         and not n.startswith("qos_overrides.") and n != "start_type_description_service")
+        for n in unknown:
+            self._log.warning(f"ignoring unknown parameter {n!r} given at start-up "
+                              f"(not a parameter of {self.get_name()})")
+
+    def _open_recorder(self, qos) -> None:
+        try:
+            from ..recording import McapRecorder
+        except Exception as exc:  # noqa: BLE001 - recording unavailable: run without it
+            self._record_error = f"recorder unavailable: {exc!r}"
+            self._log.error(f"recording disabled: {self._record_error}")
+            return
+        folder = os.path.abspath(self._settings["record_dir"])
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        path = os.path.join(folder, f"truck_sim_{stamp}.mcap")
+        k = 1
+        while os.path.exists(path):
+            path = os.path.join(folder, f"truck_sim_{stamp}_{k}.mcap")
+            k += 1
+        try:
+            self._recorder = McapRecorder(path)
+            self._record_path = path
+        except Exception as exc:  # noqa: BLE001
+            self._record_error = f"cannot record to {path}: {exc}"
+            self._log.error(f"recording disabled: {self._record_error}")
+
+    def _log_start(self) -> None:
+        s = self._settings
+        st = self._stepper
+        V = st.V
+        stable = "stable" if self._max_real <= 0 else "UNSTABLE (hunting)"
+        self._log.info(
+            f"model {s['model']}, speed {V:.2f} m/s ({V / KMH:.1f} km/h), "
+            f"V_cr {_fmt_vcr(self._vcr)}: {stable} at this speed")
+        self._log.info(
+            f"physics {1 / self._dt:g} Hz (dt {self._dt * 1e3:g} ms, exact stepper), publishing "
+            f"{s['publish_rate_hz']:g} Hz, real-time factor {self._rtf:g}, initial "
+            f"{s['initial_coordinate']} += {s['initial_displacement']:g}"
+            + (", time source: publishing /clock" if self._publish_clock else ""))
+        if self._recorder is not None:
+            self._log.info(f"recording to {self._record_path}")
+        else:
+            self._log.info("recording off" + (f" ({self._record_error})" if self._record_error else ""))
+
+    # ------------------------------------------------------------------------------
+    # stability (worker thread)
+    # ------------------------------------------------------------------------------
+    def _critical_speed(self, params: TruckParameters, kind: str) -> Optional[float]:
+        key = (params, kind)
+        if key not in self._vcr_cache:
+            if len(self._vcr_cache) > 64:
+                self._vcr_cache.clear()
+            self._vcr_cache[key] = critical_speed(build_model(params, kind)).critical_speed
+        return self._vcr_cache[key]
+
+    def _schedule_stability(self, params: TruckParameters, kind: str, speed: float) -> None:
+        with self._lock:
+            self._stab_gen += 1
+            gen = self._stab_gen
+
+        def job():
+            try:
+                vcr = self._critical_speed(params, kind)
+                sa = spectral_abscissa(build_model(params, kind), speed)
+            except Exception as exc:  # noqa: BLE001
+                self._log.error(f"stability computation failed: {exc!r}")
+                return
+            with self._lock:
+                if gen != self._stab_gen:
+                    return
+                changed = vcr != self._vcr
+                self._vcr, self._max_real = vcr, sa
+            if changed:
+                self._log.info(f"V_cr for the current parameters: {_fmt_vcr(vcr)}")
+
+        try:
+            self._stab_pool.submit(job)
+        except RuntimeError:  # pool shut down (closing)
+            pass
+
+    # ------------------------------------------------------------------------------
+    # parameters
+    # ------------------------------------------------------------------------------
+    def _pre_set_parameters(self, parameter_list):
+        """Integers for double parameters become doubles (``100`` means ``100.0``)."""
+        from rclpy.parameter import Parameter
+
+        out = []
+        for p in parameter_list:
+            if p.type_ == Parameter.Type.INTEGER and self.has_parameter(p.name) and \
+                    self.get_parameter(p.name).type_ == Parameter.Type.DOUBLE:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
+
+    def _on_set_parameters(self, parameter_list):
+        from rcl_interfaces.msg import SetParametersResult
+
+        changes = {p.name: p.value for p in parameter_list}
+        if "use_sim_time" in changes:
+            changes.pop("use_sim_time")
+        try:
+            validate(self._params, self._settings, changes)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, parameter_list) -> None:
+        changes = {p.name: p.value for p in parameter_list if p.name != "use_sim_time"}
+        if not changes:
+            return
+        params, settings = validate(self._params, self._settings, changes)
+        physical = any(k in PARAMETER_NAMES for k in changes)
+        model_changed = settings["model"] != self._settings["model"]
+        new_model = build_model(params, settings["model"]) if (physical or model_changed) else None
+        with self._lock:
+            st = self._stepper
+            if new_model is not None:
+                old_n = st.model.n_states
+                st.set_model(new_model)
+                if new_model.n_states != old_n:      # set_model reset the state
+                    st.perturb(settings["initial_coordinate"], settings["initial_displacement"])
+            if settings["speed"] != st.V:
+                st.set_speed(settings["speed"])
+            if settings["real_time_factor"] != self._rtf:
+                now = self._physics_clock.now().nanoseconds
+                if self._t0_ns is not None:
+                    self._sim_base_s += self._rtf * (now - self._t0_ns) * 1e-9
+                    self._t0_ns = now
+                self._rtf = settings["real_time_factor"]
+            self._params, self._settings = params, settings
+        text = ", ".join(f"{k}={v!r}" for k, v in changes.items())
+        self._log.info(f"parameters accepted: {text}")
+        if physical or model_changed or "speed" in changes:
+            self._schedule_stability(params, settings["model"], settings["speed"])
+        if self._recorder is not None:
+            try:
+                now = self.get_clock().now().nanoseconds
+                self._recorder.write_parameter_event(self.get_fully_qualified_name(), changes,
+                                                     stamp_ns=now, log_time_ns=now)
+            except Exception as exc:  # noqa: BLE001
+                self._log.error(f"recording a parameter event failed: {exc!r}")
+
+    # ------------------------------------------------------------------------------
+    # timers
+    # ------------------------------------------------------------------------------
+    def _guard(self, what: str, exc: BaseException) -> None:
+        self._callback_errors += 1
+        if self._callback_errors <= 5 or self._callback_errors % 1000 == 0:
+            self._log.error(f"{what} failed ({self._callback_errors} errors so far): {exc!r}")
+
+    def _on_physics_tick(self) -> None:
+        try:
+            self._physics_tick()
+        except Exception as exc:  # noqa: BLE001 - keep the node alive, count and log
+            self._guard("physics tick", exc)
+
+    def _physics_tick(self) -> None:
+        now = self._physics_clock.now().nanoseconds
+        clock_ns = None
+        with self._lock:
+            if self._t0_ns is None or now < self._last_tick_ns:
+                if now <= 0:                        # use_sim_time and no /clock yet
+                    return
+                if self._t0_ns is not None:         # the clock jumped back: start again from here
+                    self._log.warning("node clock jumped backwards; re-basing the physics clock")
+                    self._sim_base_s = self._steps_requested * self._dt
+                self._t0_ns = now
+            self._last_tick_ns = now
+            target = self._sim_base_s + self._rtf * (now - self._t0_ns) * 1e-9
+            requested = int(math.floor(target / self._dt + 1e-6))
+            needed = requested - (self._steps_done + self._steps_dropped)
+            self._steps_requested = max(self._steps_requested, requested)
+            self._ticks += 1
+            if needed <= 0:
+                return
+            if needed > 1:
+                self._late_ticks += 1
+            n = needed
+            if needed > MAX_CATCH_UP:
+                self._capped_ticks += 1
+                self._steps_dropped += needed - MAX_CATCH_UP
+                n = MAX_CATCH_UP
+            st = self._stepper
+            st.step(n)
+            self._steps_done += n
+            reason = conv.divergence_reason(st.model, st.x)
+            if reason is not None:
+                self._divergences += 1
+                self._last_divergence = reason
+                st.reset()
+            else:
+                y1 = abs(float(st.x[0]))
+                if y1 > self._window_max_y1:
+                    self._window_max_y1 = y1
+                front, rear = st.flange_contact
+                self._window_contact_ticks[0] += front
+                self._window_contact_ticks[1] += rear
+            if self._pub_clock is not None:
+                clock_ns = int(round(self._steps_done * self._dt * 1e9))
+                self._clock_ns = clock_ns
+        if reason is not None:
+            self._log.error(f"simulation diverged ({reason}) at V = {st.V:.2f} m/s; reset to the "
+                            f"equilibrium (divergence event {self._divergences})")
+        if clock_ns is not None:
+            from rclpy.serialization import serialize_message
+            data = serialize_message(conv.clock_msg(clock_ns))
+            self._pub_clock.publish(data)
+            if self._recorder is not None:
+                self._recorder.write_serialized("/clock", data, self._stamp_ns())
+
+    _clock_ns = 0
+
+    def _stamp_ns(self) -> int:
+        if self._publish_clock:
+            return self._clock_ns
+        return self.get_clock().now().nanoseconds
+
+    def _on_publish_tick(self) -> None:
+        try:
+            self._publish_state()
+        except Exception as exc:  # noqa: BLE001
+            self._guard("publishing", exc)
+
+    def _publish_state(self) -> None:
+        from rclpy.serialization import serialize_message
+
+        with self._lock:
+            st = self._stepper
+            x = st.x.copy()
+            model = st.model
+            V = st.V
+            step = st.steps
+            flange = st.flange_contact
+            vcr, sa = self._vcr, self._max_real
+        if not np.all(np.isfinite(x)):
+            return                                    # never publish NaN / inf
+        stamp = self._stamp_ns()
+        js = serialize_message(conv.joint_state_msg(model, x, stamp))
+        ts = serialize_message(conv.truck_state_msg(model, x, stamp, speed=V, step=step,
+                                                    flange_contact=flange, critical_speed=vcr,
+                                                    max_real_eigenvalue=sa))
+        self._pub_js.publish(js)
+        self._pub_ts.publish(ts)
+        self._published += 1
+        rec = self._recorder
+        if rec is not None:
+            rec.write_serialized("/truck/wheelset_states", js, stamp)
+            rec.write_serialized("/truck/state", ts, stamp)
+
+    def _counters(self) -> dict:
+        with self._lock:
+            return {
+                "steps": self._steps_done, "requested": self._steps_requested,
+                "dropped": self._steps_dropped, "late": self._late_ticks, "capped": self._capped_ticks,
+                "ticks": self._ticks, "div": self._divergences, "flange": self._stepper.flange_contact,
+                "V": self._stepper.V, "vcr": self._vcr, "sa": self._max_real,
+                "sim_t": self._stepper.t, "model": self._stepper.model.kind,
+            }
+
+    def _on_diagnostics(self) -> None:
+        try:
+            self._diagnostics()
+        except Exception as exc:  # noqa: BLE001
+            self._guard("diagnostics", exc)
+
+    def _diagnostics(self) -> None:
+        from rclpy.serialization import serialize_message
+
+        c = self._counters()
+        now = self._physics_clock.now().nanoseconds
+        w = self._window
+        if w["t_ns"] is None:
+            period = _DIAG_PERIOD_S
+        else:
+            period = max((now - w["t_ns"]) * 1e-9, 1e-9)
+        d_steps = c["steps"] - w["steps"]
+        d_req = c["requested"] - w["requested"]
+        d_late = c["late"] - w["late"]
+        d_div = c["div"] - w["div"]
+        d_drop = c["dropped"] - w["dropped"]
+        self._window = {"steps": c["steps"], "requested": c["requested"], "late": c["late"],
+                        "t_ns": now, "div": c["div"], "dropped": c["dropped"]}
+        rate = d_steps / period
+        phys_level = "OK"
+        phys_msg = f"{rate:.0f} steps/s (target {self._rtf / self._dt:.0f})"
+        if d_drop > 0:
+            phys_level, phys_msg = "WARN", phys_msg + f", {d_drop} steps dropped: slower than real time"
+        elif d_late > 0.05 * max(d_req, 1):
+            phys_level, phys_msg = "WARN", phys_msg + f", {d_late} late ticks"
+        if d_div > 0:
+            phys_level, phys_msg = "ERROR", phys_msg + f", {d_div} divergence event(s): {self._last_divergence}"
+        physics = conv.diagnostic_status("truck_sim: physics", phys_level, phys_msg, {
+            "model": c["model"],
+            "step rate achieved [Hz]": rate,
+            "step rate target [Hz]": self._rtf / self._dt,
+            "steps achieved": c["steps"],
+            "steps requested": c["requested"],
+            "steps dropped": c["dropped"],
+            "missed deadlines (ticks needing > 1 step)": c["late"],
+            "overruns (ticks over the catch-up cap)": c["capped"],
+            "timer ticks": c["ticks"],
+            "simulated time since reset [s]": c["sim_t"],
+            "real time factor": self._rtf,
+            "divergence events": c["div"],
+            "last divergence": self._last_divergence or "none",
+            "messages published": self._published,
+            "callback errors": self._callback_errors,
+        })
+        stable = c["sa"] <= 0
+        front, rear = c["flange"]
+        stab_level = "OK" if stable and not (front or rear) else "WARN"
+        stab_msg = ("stable" if stable else "HUNTING (unstable at this speed)") + \
+            (", flange contact" if (front or rear) else "")
+        stability = conv.diagnostic_status("truck_sim: stability", stab_level, stab_msg, {
+            "speed [m/s]": c["V"],
+            "speed [km/h]": c["V"] / KMH,
+            "critical speed [m/s]": c["vcr"] if c["vcr"] is not None else "none",
+            "critical speed [km/h]": c["vcr"] / KMH if c["vcr"] is not None else "none",
+            "max real eigenvalue [1/s]": c["sa"],
+            "stable": stable,
+            "flange contact front": front,
+            "flange contact rear": rear,
+        })
+        rec = self._recorder
+        if rec is not None:
+            rs = rec.stats
+            rec_level = "ERROR" if rs.errors else ("WARN" if rs.dropped else "OK")
+            rec_msg = f"recording to {self._record_path}" + (f": {rs.last_error}" if rs.errors else "")
+            rec_values = {"recording": True, "path": self._record_path,
+                          "messages written": rs.messages_written, "messages queued": rs.queue_depth,
+                          "messages dropped": rs.dropped, "bytes on disk": rs.file_bytes,
+                          "errors": rs.errors}
+        else:
+            rec_level = "ERROR" if self._record_error else "OK"
+            rec_msg = self._record_error or "recording off"
+            rec_values = {"recording": False, "path": "", "messages written": 0}
+        recording = conv.diagnostic_status("truck_sim: recording", rec_level, rec_msg, rec_values)
+        stamp = self._stamp_ns()
+        data = serialize_message(conv.diagnostic_array(stamp, [physics, stability, recording]))
+        self._pub_diag.publish(data)
+        if rec is not None:
+            rec.write_serialized("/diagnostics", data, stamp)
+
+    def _on_status(self) -> None:
+        try:
+            c = self._counters()
+            w = self._status_window
+            d_steps, d_req = c["steps"] - w["steps"], c["requested"] - w["requested"]
+            self._status_window = {"steps": c["steps"], "requested": c["requested"]}
+            with self._lock:
+                max_y1 = self._window_max_y1
+                contacts = list(self._window_contact_ticks)
+                self._window_max_y1 = 0.0
+                self._window_contact_ticks = [0, 0]
+            pct = 100.0 * d_steps / d_req if d_req > 0 else 100.0
+            state = "stable" if c["sa"] <= 0 else "HUNTING"
+            fl = [n for n, k in zip(("front", "rear"), contacts) if k]
+            self._log.info(
+                f"steps {d_steps}/{d_req} ({pct:.1f} %), max |y1| {max_y1 * 1e3:.3f} mm, {state} at "
+                f"{c['V'] / KMH:.1f} km/h (V_cr {_fmt_vcr(c['vcr'])}), flange contact: "
+                f"{' + '.join(fl) if fl else 'none'}"
+                + (f", {c['div']} divergence events" if c["div"] else ""))
+        except Exception as exc:  # noqa: BLE001
+            self._guard("status", exc)
+
+    # ------------------------------------------------------------------------------
+    # services
+    # ------------------------------------------------------------------------------
+    def _srv_critical_speed(self, request, response):
+        params, settings = self._params, self._settings
+        kind = request.model or settings["model"]
+        try:
+            if kind not in MODEL_KINDS:
+                raise ParameterError(f"unknown model {kind!r}; expected one of {', '.join(MODEL_KINDS)}")
+            names, values = list(request.names), list(request.values)
+            if len(names) != len(values):
+                raise ParameterError(f"names and values differ in length ({len(names)} != {len(values)})")
+            p = params.with_updates(list(zip(names, values)))
+            vmin = request.speed_min if request.speed_min != 0 else None
+            vmax = request.speed_max if request.speed_max != 0 else None
+            result = critical_speed(build_model(p, kind), v_min=vmin, v_max=vmax)
+        except (ParameterError, ValueError) as exc:
+            response.success = False
+            response.message = str(exc)
+            return response
+        return conv.critical_speed_response(result, response)
+
+    def _srv_reset(self, request, response):
+        s = self._settings
+        with self._lock:
+            self._stepper.reset()
+            self._stepper.perturb(s["initial_coordinate"], s["initial_displacement"])
+        response.success = True
+        response.message = (f"reset to the equilibrium with {s['initial_coordinate']} += "
+                            f"{s['initial_displacement']:g}")
+        self._log.info(response.message)
+        return response
+
+    def _srv_perturb(self, request, response):
+        name = request.coordinate or "y1"
+        with self._lock:
+            coords = self._stepper.model.coordinates
+            ok = name in coords and math.isfinite(request.displacement) and math.isfinite(request.velocity)
+            if ok:
+                self._stepper.perturb(name, request.displacement, request.velocity)
+        if not ok:
+            response.success = False
+            if name not in coords:
+                response.message = (f"unknown coordinate {name!r} for the {self._stepper.model.kind} model; "
+                                    f"expected one of {' '.join(coords)}")
+            else:
+                response.message = "displacement and velocity must be finite"
+            return response
+        response.success = True
+        response.message = f"{name} += {request.displacement:g}, {name}_dot += {request.velocity:g}"
+        self._log.info(f"perturbed: {response.message}")
+        return response
+
+    # ------------------------------------------------------------------------------
+    # shutdown
+    # ------------------------------------------------------------------------------
+    @property
+    def record_path(self) -> str:
+        return self._record_path
+
+    def close(self) -> None:
+        """Stop the worker and finish the MCAP file (idempotent; call before destroy_node)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stab_pool.shutdown(wait=False, cancel_futures=True)
+        rec, self._recorder = self._recorder, None
+        if rec is not None:
+            stats = rec.close(timeout=10.0)
+            msg = (f"recording finished: {self._record_path} ({stats.messages_written} messages, "
+                   f"{stats.file_bytes / 1e6:.2f} MB, {stats.dropped} dropped, {stats.errors} errors)")
+            self._say(msg)
+
+    def _say(self, msg: str) -> None:
+        """Log at INFO, also after rclpy's context was shut down (SIGINT): then to stderr."""
+        try:
+            if self.context.ok():
+                self._log.info(msg)
+                return
+        except Exception:  # noqa: BLE001
+            pass
+        print(f"[INFO] [{time.time():.9f}] [{self.get_name()}]: {msg}", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------------
+# entry points
+# ----------------------------------------------------------------------------------
+def _ensure_local_discovery() -> None:
+    """The project's network rule: DDS discovery stays on this machine unless set otherwise."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+def main(args: Optional[list] = None) -> int:
+    """Run the node until SIGINT / SIGTERM / external shutdown.
+
+    Parameters
+    ----------
+    args : list of str, optional
+        Full command line (``sys.argv`` style: program name first, then ``--ros-args ...``).
+
+    Returns
+    -------
+    int
+        0 after a clean shutdown, 2 for unacceptable start-up parameters, 1 otherwise.
+    """
+    _ensure_local_discovery()
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    args = list(sys.argv if args is None else args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)
+    stop = threading.Event()
+    node = None
+    executor = None
+    code = 0
+    previous = None
+
+    def on_sigterm(signum, frame):  # noqa: ARG001
+        stop.set()
+        if executor is not None:
+            executor.wake()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, on_sigterm)
+    except ValueError:  # not the main thread
+        previous = None
+    try:
+        try:
+            node = TruckSimNode()
+        except (ParameterError, ParameterException) as exc:
+            # ParameterException: out of range / wrong type in the params-file or -p
+            print(f"truck_sim: invalid parameters: {exc}", file=sys.stderr)
+            return 2
+        # one thread per callback group: even with every service busy at once, a thread
+        # is free for the physics timer
+        groups = {id(e.callback_group) for kind in (node.timers, node.services, node.subscriptions)
+                  for e in kind}
+        executor = MultiThreadedExecutor(num_threads=max(4, len(groups)))
+        executor.add_node(node)
+        # The start-up objects (rclpy, numpy, scipy) never become garbage: keep them out of
+        # the cyclic collector, whose full passes otherwise stall the physics tick.
+        gc.collect()
+        gc.freeze()
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.2)
+        if stop.is_set():
+            node.get_logger().info("SIGTERM: shutting down")
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001
+        print(f"truck_sim: {exc!r}", file=sys.stderr)
+        code = 1
+    finally:
+        if executor is not None:
+            try:
+                executor.shutdown(timeout_sec=5.0)
+            except Exception:  # noqa: BLE001
+                pass
+        if node is not None:
+            node.close()
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001
+                pass
+        rclpy.try_shutdown()
+        if previous is not None:
+            try:
+                signal.signal(signal.SIGTERM, previous)
+            except (ValueError, TypeError):
+                pass
+    return code
+
+
+def run_node(argv: Optional[list] = None) -> int:
+    """Run the node with ROS arguments (``['--ros-args', '--params-file', 'config/truck.yaml']``).
+
+    For the command line tool; returns the exit code of :func:`main`.
+    """
+    argv = list(argv or [])
+    if argv and "--ros-args" not in argv:
+        argv = ["--ros-args"] + argv
+    return main(["truck_sim"] + argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,267 @@
+"""ROS parameters of the ``truck_sim`` node, built from the parameter table.
+
+Two kinds of parameters:
+
+* the physical ones, one per row of
+  :data:`truck_dynamics.parameters.PARAMETER_TABLE` (names, units, ranges and
+  descriptions come from that table only);
+* the node settings of :data:`NODE_SETTINGS` (model, speed, rates, recording).
+
+:func:`validate` applies the same rules as the core (``TruckParameters``
+raising :class:`~truck_dynamics.parameters.ParameterError`) plus the rules
+of the node settings, so the node's ``on_set_parameters`` callback and the
+start-up check share one implementation.  Nothing here touches a running
+node; only :func:`descriptor` / :func:`declarations` import ``rcl_interfaces``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from ..model import MODEL_KINDS
+from ..model.coordinates import COORDINATES_10DOF, COORDINATES_6DOF
+from ..parameters import PARAMETER_NAMES, PARAMETER_TABLE, ParameterError, TruckParameters, spec
+
+__all__ = [
+    "NodeSetting",
+    "NODE_SETTINGS",
+    "SETTING_NAMES",
+    "LIVE_SETTINGS",
+    "descriptor",
+    "declarations",
+    "validate",
+    "coerce_value",
+    "coordinates_of",
+]
+
+
+@dataclass(frozen=True)
+class NodeSetting:
+    """One node setting (not a physical parameter).
+
+    Attributes
+    ----------
+    name : str
+    default : bool, float or str
+        Also fixes the ROS parameter type.
+    unit : str
+        ``""`` for dimensionless / strings.
+    description : str
+    lower, upper : float or None
+        Range of a double (``FloatingPointRange``); checked again by :func:`validate`.
+    positive : bool
+        Must be strictly > lower (a ``FloatingPointRange`` cannot say so).
+    read_only : bool
+        Only settable at start-up (``--params-file`` / ``-p``).
+    """
+
+    name: str
+    default: Any
+    unit: str
+    description: str
+    lower: float | None = None
+    upper: float | None = None
+    positive: bool = False
+    read_only: bool = False
+
+
+#: Node settings, in the order of ``config/truck.yaml``.
+NODE_SETTINGS: tuple[NodeSetting, ...] = (
+    NodeSetting("model", "10dof", "", "truck model: '10dof' or '6dof' (live; a change of the "
+                "number of coordinates resets the state)"),
+    NodeSetting("speed", 100.0, "m/s", "forward speed V (live)", 0.0, 1000.0, positive=True),
+    NodeSetting("physics_rate_hz", 1000.0, "Hz", "physics step rate; dt = 1/rate; the physics "
+                "timer runs at this rate on the node clock", 1.0, 20000.0, positive=True,
+                read_only=True),
+    NodeSetting("publish_rate_hz", 200.0, "Hz", "rate of /truck/wheelset_states and /truck/state",
+                0.0, 2000.0, positive=True, read_only=True),
+    NodeSetting("real_time_factor", 1.0, "1", "simulated seconds per second of the node clock "
+                "(live)", 0.0, 1000.0, positive=True),
+    NodeSetting("initial_coordinate", "y1", "", "coordinate perturbed at start and on /truck/reset "
+                "(live)"),
+    NodeSetting("initial_displacement", 0.003, "m or rad", "initial perturbation of "
+                "initial_coordinate (live)", -0.1, 0.1),
+    NodeSetting("record", True, "", "record everything published (and accepted parameter "
+                "changes) to MCAP", read_only=True),
+    NodeSetting("record_dir", "recordings", "", "folder of the MCAP recordings (relative to the "
+                "working directory)", read_only=True),
+    NodeSetting("publish_clock", False, "", "be the time source: drive the physics from the "
+                "steady clock and publish the simulated time on /clock", read_only=True),
+)
+_SETTINGS = {s.name: s for s in NODE_SETTINGS}
+SETTING_NAMES: tuple[str, ...] = tuple(_SETTINGS)
+#: Settings that may change while the node runs.
+LIVE_SETTINGS = frozenset(s.name for s in NODE_SETTINGS if not s.read_only)
+
+
+def coordinates_of(model: str) -> tuple[str, ...]:
+    """Coordinate names of ``model`` (``'10dof'`` / ``'6dof'``)."""
+    return COORDINATES_10DOF if model == "10dof" else COORDINATES_6DOF
+
+
+def _range_text(s: NodeSetting) -> str:
+    if s.lower is None:
+        return ""
+    left = "(" if s.positive else "["
+    return f" allowed {left}{s.lower:g}, {s.upper:g}]" + (f" {s.unit}" if s.unit else "")
+
+
+def descriptor(name: str):
+    """``rcl_interfaces/ParameterDescriptor`` of a physical parameter or a node setting.
+
+    Doubles get a ``FloatingPointRange(from_value=lower, to_value=upper, step=0.0)``
+    (a non-zero step would reject values off the grid).  Lower bounds that are
+    exclusive (``> 0``) cannot be expressed by the range and are enforced by
+    :func:`validate` in the node's callback.
+    """
+    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+
+    if name in PARAMETER_NAMES:
+        s = spec(name)
+        left = "[" if s.lower_inclusive else "("
+        return ParameterDescriptor(
+            name=name, type=ParameterType.PARAMETER_DOUBLE,
+            description=f"{s.description} [{s.unit}]",
+            additional_constraints=f"{s.kind}; allowed {left}{s.lower:g}, {s.upper:g}] {s.unit}",
+            floating_point_range=[FloatingPointRange(from_value=float(s.lower), to_value=float(s.upper),
+                                                     step=0.0)])
+    try:
+        s = _SETTINGS[name]
+    except KeyError:
+        raise ParameterError(f"unknown parameter {name!r}") from None
+    kind = {bool: ParameterType.PARAMETER_BOOL, float: ParameterType.PARAMETER_DOUBLE,
+            str: ParameterType.PARAMETER_STRING}[type(s.default)]
+    d = ParameterDescriptor(name=name, type=kind, read_only=s.read_only,
+                            description=s.description + (f" [{s.unit}]" if s.unit else ""))
+    if name == "model":
+        d.additional_constraints = "one of " + ", ".join(MODEL_KINDS)
+    elif name == "initial_coordinate":
+        d.additional_constraints = "a coordinate of the model: " + " ".join(COORDINATES_10DOF)
+    elif s.lower is not None:
+        d.additional_constraints = _range_text(s).strip()
+        d.floating_point_range = [FloatingPointRange(from_value=float(s.lower), to_value=float(s.upper),
+                                                     step=0.0)]
+    return d
+
+
+def declarations(params: TruckParameters | None = None) -> list[tuple[str, Any, Any]]:
+    """``(name, default, descriptor)`` of every parameter, for ``declare_parameters``."""
+    params = params or TruckParameters()
+    out = [(s.name, float(getattr(params, s.name)), descriptor(s.name)) for s in PARAMETER_TABLE]
+    out += [(s.name, s.default, descriptor(s.name)) for s in NODE_SETTINGS]
+    return out
+
+
+def _check_setting(name: str, value: Any) -> Any:
+    s = _SETTINGS[name]
+    if isinstance(s.default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name}: expected true or false, got {value!r}")
+        return value
+    if isinstance(s.default, str):
+        if not isinstance(value, str):
+            raise ParameterError(f"{name}: expected a string, got {value!r}")
+        if name == "model" and value not in MODEL_KINDS:
+            raise ParameterError(f"model: unknown model {value!r}; expected one of {', '.join(MODEL_KINDS)}")
+        if name == "record_dir" and not value.strip():
+            raise ParameterError("record_dir: must not be empty")
+        return value
+    if isinstance(value, bool):
+        raise ParameterError(f"{name}: expected a number,{_range_text(s)}, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: expected a number,{_range_text(s)}, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{name}: must be finite,{_range_text(s)}, got {x!r}")
+    if s.lower is not None:
+        below = x <= s.lower if s.positive else x < s.lower
+        if below or x > s.upper:
+            what = "must be > 0" if (s.positive and s.lower == 0 and below) else "is out of range"
+            raise ParameterError(f"{name}={x:g} {what}:{_range_text(s)}")
+    return x
+
+
+def validate(params: TruckParameters, settings: Mapping[str, Any],
+             changes: Mapping[str, Any]) -> tuple[TruckParameters, dict[str, Any]]:
+    """Apply ``changes`` to the current state with the core's rules.
+
+    Parameters
+    ----------
+    params : TruckParameters
+        Current physical parameters.
+    settings : mapping
+        Current node settings (``{name: value}``).
+    changes : mapping
+        ``{name: value}``: physical parameters and/or node settings.
+
+    Returns
+    -------
+    params : TruckParameters
+    settings : dict
+        The new, validated state (the inputs are not modified).
+
+    Raises
+    ------
+    ParameterError
+        The first problem found; the message names the parameter.
+    """
+    physical = {k: v for k, v in changes.items() if k in PARAMETER_NAMES}
+    other = {k: v for k, v in changes.items() if k not in PARAMETER_NAMES}
+    for k in other:
+        if k not in _SETTINGS:
+            raise ParameterError(f"unknown parameter {k!r}")
+    new_params = params.with_updates(physical) if physical else params
+    new_settings = dict(settings)
+    for k, v in other.items():
+        new_settings[k] = _check_setting(k, v)
+    model = new_settings.get("model", "10dof")
+    coord = new_settings.get("initial_coordinate", "y1")
+    if coord not in coordinates_of(model):
+        raise ParameterError(
+            f"initial_coordinate: {coord!r} is not a coordinate of the {model} model "
+            f"(one of {' '.join(coordinates_of(model))})")
+    return new_params, new_settings
+
+
+def coerce_value(name: str, value: Any) -> Any:
+    """The value with the Python type of parameter ``name`` (``'100'`` -> ``100.0``).
+
+    Unknown names are returned unchanged (the node rejects them).
+    """
+    if name in PARAMETER_NAMES:
+        kind = float
+    elif name in _SETTINGS:
+        kind = type(_SETTINGS[name].default)
+    else:
+        return value
+    return _to_type(kind, value, name)
+
+
+def _to_type(kind, value, name="value"):
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        text = str(value).strip().lower()
+        if text in ("true", "1", "yes", "on"):
+            return True
+        if text in ("false", "0", "no", "off"):
+            return False
+        raise ParameterError(f"{name}: expected true or false, got {value!r}")
+    if kind is float:
+        if isinstance(value, bool):
+            raise ParameterError(f"{name}: expected a number, got {value!r}")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name}: expected a number, got {value!r}") from None
+    if kind is int:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name}: expected an integer, got {value!r}") from None
+        if not f.is_integer():
+            raise ParameterError(f"{name}: expected an integer, got {value!r}")
+        return int(f)
+    return str(value)
