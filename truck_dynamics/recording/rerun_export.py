@@ -1,0 +1,859 @@
+"""Rerun (``.rrd``) visualisation of a truck run: from an MCAP recording or a simulate() run.
+
+Both entry points turn their source into one :class:`TruckSeries` (arrays of ``t``,
+``q``, ``q'`` and, optionally, speed, V_cr, stability margin, flange contact and text
+events) and hand it to :func:`log_truck`, which writes:
+
+``timeseries/position/<c>``        every coordinate ``c`` (``y1`` ... ``psi_t``) [m, rad]
+``timeseries/velocity/<c>_dot``    every rate [m/s, rad/s]
+``timeseries/speed/speed_kmh``     forward speed [km/h]
+``timeseries/speed/critical_speed_kmh``  V_cr [km/h] (only where one was found)
+``timeseries/stability/max_real_eigenvalue``  largest real part of the eigenvalues [1/s]
+                                   (> 0: unstable, the stability margin's sign flipped)
+``timeseries/flange_contact/front``, ``.../rear``  0/1
+``events/flange_contact``          TextLog at every start / end of a flange contact
+``events/parameters``              TextLog per parameter change (``K_px: 900000 -> 1e+06``,
+                                   or ``K_px = 1e+06`` when the old value is unknown)
+``events/diagnostics``             TextLog when a ``/diagnostics`` status changes
+``world/rails``, ``world/sleepers``  static track: rails (line strips at ``y = +-a``)
+``world/wheelset_1``, ``world/wheelset_2``  wheels + axle (Cylinders3D) at ``x = +-L_1``,
+                                   moved by ``y_i, z_i`` and rotated by ``phi_i`` (roll)
+                                   and ``psi_i`` (yaw); red while in flange contact
+``world/frame``                    the truck frame (Boxes3D), moved by ``y_t``, ``psi_t``
+
+All on the ``sim_time`` duration timeline: the simulated time of a simulate() run; for a
+recording the header stamps (log time when a message has none) -- as they are when the
+node publishes ``/clock`` (stamps before the year 2000), otherwise seconds since the
+first message, and then also the ``ros_time`` timestamp timeline. The 3-D motion (and
+the angles) is multiplied by ``exaggeration`` (default 20: a 9 mm hunting amplitude
+shows as 18 cm). Geometry: ``a``, ``r_0``, ``L_1`` from the run's parameters
+(``TruckParameters`` defaults updated by recorded ``/parameter_events``).
+
+Writing needs no viewer and no display (``RecordingStream.save``). ``spawn=True`` opens
+the viewer on the file only when a display exists (``DISPLAY``/``WAYLAND_DISPLAY``),
+after ``rerun analytics disable`` (the viewer would otherwise send usage data).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import shutil
+import subprocess
+import sys
+import uuid
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from ..model.coordinates import COORDINATES_10DOF
+
+__all__ = [
+    "APPLICATION_ID",
+    "RerunExportStats",
+    "TruckSeries",
+    "TextEvent",
+    "log_truck",
+    "write_rrd",
+    "series_from_mcap",
+    "series_from_response",
+    "mcap_to_rerun",
+    "response_to_rerun",
+    "to_rerun_cli",
+    "spawn_viewer",
+    "disable_analytics",
+    "display_available",
+    "truck_blueprint",
+]
+
+APPLICATION_ID = "truck_dynamics"
+TIMELINE = "sim_time"
+WALL_TIMELINE = "ros_time"
+#: Stamps after this (2000-01-01) are wall-clock times, earlier ones simulated time.
+_WALL_CLOCK_NS = 946_684_800 * 1_000_000_000
+
+_GREY = (150, 150, 160)
+_STEEL = (185, 185, 195)
+_RED = (230, 40, 40)
+_FRAME = (70, 130, 220)
+_SLEEPER = (120, 90, 60)
+_RAIL = (200, 200, 210)
+#: Plot colours: wheelset 1 orange, wheelset 2 green, truck frame blue.
+_SERIES_COLOURS = {"1": (240, 130, 40), "2": (70, 190, 100), "t": (90, 150, 255)}
+
+
+def _series_colour(name: str):
+    return _SERIES_COLOURS.get(name[-1], (200, 200, 200))
+
+
+# --------------------------------------------------------------------------------------
+# Data
+# --------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class TextEvent:
+    """A text annotation at a time: ``entity`` under ``events/``, TextLog ``level``."""
+
+    t: float
+    entity: str
+    text: str
+    level: str = "INFO"
+
+
+@dataclasses.dataclass
+class TruckSeries:
+    """Everything :func:`log_truck` draws, as arrays.
+
+    Attributes
+    ----------
+    t : ndarray (N,)
+        ``sim_time`` of the samples [s].
+    coordinates : tuple of str
+        Names of the columns of ``q`` (10-DOF or 6-DOF names).
+    q, qd : ndarray (N, n)
+        Positions [m, rad] and rates.
+    state_t : ndarray (M,), optional
+        Times of the following arrays (default ``t``).
+    speed : ndarray (M,), optional
+        [m/s]
+    critical_speed : ndarray (M,), optional
+        V_cr [m/s]; NaN where none was found.
+    max_real_eigenvalue : ndarray (M,), optional
+        [1/s]
+    flange_t : ndarray (K,), optional
+        Times of ``flange_front``/``flange_rear``.
+    flange_front, flange_rear : ndarray of bool (K,), optional
+        Flange contact of wheelset 1 / 2 (default: ``|y_i| > delta`` on ``t``).
+    wall_ns, state_wall_ns, flange_wall_ns : ndarray of int, optional
+        Wall-clock stamps [ns] of ``t``, ``state_t``, ``flange_t`` for the ``ros_time``
+        timeline.
+    events : list of TextEvent
+    params : mapping
+        At least ``a``, ``r_0``, ``L_1``, ``delta``, ``conicity`` (defaults filled in).
+    title : str
+    """
+
+    t: np.ndarray
+    coordinates: Tuple[str, ...]
+    q: np.ndarray
+    qd: np.ndarray
+    state_t: Optional[np.ndarray] = None
+    speed: Optional[np.ndarray] = None
+    critical_speed: Optional[np.ndarray] = None
+    max_real_eigenvalue: Optional[np.ndarray] = None
+    flange_t: Optional[np.ndarray] = None
+    flange_front: Optional[np.ndarray] = None
+    flange_rear: Optional[np.ndarray] = None
+    wall_ns: Optional[np.ndarray] = None
+    state_wall_ns: Optional[np.ndarray] = None
+    flange_wall_ns: Optional[np.ndarray] = None
+    events: List[TextEvent] = dataclasses.field(default_factory=list)
+    params: Dict[str, float] = dataclasses.field(default_factory=dict)
+    title: str = ""
+
+    def coordinate(self, name: str) -> Optional[np.ndarray]:
+        """Column ``name`` of ``q`` (``"y1"``) or ``qd`` (``"y1_dot"``), ``None`` if absent."""
+        if name.endswith("_dot"):
+            base = name[:-4]
+            return self.qd[:, self.coordinates.index(base)] if base in self.coordinates else None
+        return self.q[:, self.coordinates.index(name)] if name in self.coordinates else None
+
+
+@dataclasses.dataclass(frozen=True)
+class RerunExportStats:
+    """What :func:`write_rrd` wrote.
+
+    Attributes
+    ----------
+    path : str
+    samples : int
+        Samples of the coordinate time series.
+    duration_s : float
+        ``sim_time`` span.
+    entities : tuple of str
+        Entity paths written.
+    flange_events : int
+        ``events/flange_contact`` entries (starts + ends).
+    parameter_events : int
+        ``events/parameters`` entries.
+    file_bytes : int
+    source : str
+        The MCAP file, or ``"simulate"``.
+    exaggeration : float
+    truncated : bool
+        The source MCAP was truncated (only its complete messages were used).
+    viewer : str
+        ``""``, ``"spawned"``, or why the viewer was not started.
+    """
+
+    path: str
+    samples: int
+    duration_s: float
+    entities: Tuple[str, ...]
+    flange_events: int
+    parameter_events: int
+    file_bytes: int
+    source: str
+    exaggeration: float
+    truncated: bool = False
+    viewer: str = ""
+
+    def summary(self) -> str:
+        return (f"wrote {self.path}: {self.samples} samples over {self.duration_s:.2f} s, "
+                f"{len(self.entities)} entities, {self.flange_events} flange contact events, "
+                f"{self.parameter_events} parameter changes, exaggeration x{self.exaggeration:g}"
+                f"{' (truncated source: complete messages only)' if self.truncated else ''}")
+
+
+def _default_params() -> Dict[str, float]:
+    from ..parameters import TruckParameters
+
+    return dict(dataclasses.asdict(TruckParameters()))
+
+
+# --------------------------------------------------------------------------------------
+# Geometry helpers
+# --------------------------------------------------------------------------------------
+
+def _quat_yaw_roll(psi: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) of ``Rz(psi) Rx(phi)`` (yaw after roll), shape (N, 4)."""
+    cz, sz = np.cos(psi / 2), np.sin(psi / 2)
+    cx, sx = np.cos(phi / 2), np.sin(phi / 2)
+    return np.column_stack([cz * sx, sz * sx, sz * cx, cz * cx])
+
+
+def _column(series: TruckSeries, name: str, fallback: Optional[np.ndarray] = None) -> np.ndarray:
+    col = series.coordinate(name)
+    if col is not None:
+        return np.asarray(col, dtype=float)
+    if fallback is not None:
+        return fallback
+    return np.zeros(len(series.t))
+
+
+def _changes(flags: np.ndarray) -> List[int]:
+    """Indices where a bool array changes value (and 0)."""
+    flags = np.asarray(flags, dtype=bool)
+    if flags.size == 0:
+        return []
+    return [0] + (np.flatnonzero(flags[1:] != flags[:-1]) + 1).tolist()
+
+
+# --------------------------------------------------------------------------------------
+# Logging (shared by both entry points)
+# --------------------------------------------------------------------------------------
+
+def _indexes(t, wall_ns=None):
+    import rerun as rr
+
+    idx = [rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=float))]
+    if wall_ns is not None:
+        idx.append(rr.TimeColumn(WALL_TIMELINE, timestamp=np.asarray(wall_ns, dtype="datetime64[ns]")))
+    return idx
+
+
+def log_truck(rec, series: TruckSeries, exaggeration: float = 20.0) -> Dict[str, Any]:
+    """Log a :class:`TruckSeries` to a ``rerun.RecordingStream`` (see the module notes).
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+    series : TruckSeries
+    exaggeration : float
+        Scale of the 3-D displacements and angles.
+
+    Returns
+    -------
+    dict
+        ``entities`` (list of paths), ``flange_events``, ``parameter_events``.
+    """
+    import rerun as rr
+
+    if not (math.isfinite(exaggeration) and exaggeration > 0):
+        raise ValueError(f"exaggeration must be a finite number > 0, got {exaggeration!r}")
+    t = np.asarray(series.t, dtype=float)
+    n = len(t)
+    if n == 0:
+        raise ValueError("no samples to visualise")
+    params = _default_params()
+    params.update({k: float(v) for k, v in series.params.items() if isinstance(v, (int, float))})
+    a, r0, L1, delta = params["a"], params["r_0"], params["L_1"], params["delta"]
+    E = float(exaggeration)
+    entities: List[str] = []
+    idx = _indexes(t, series.wall_ns)
+
+    # -- time series: positions and rates ------------------------------------------------
+    for k, name in enumerate(series.coordinates):
+        unit = "rad" if name.startswith(("phi", "psi")) else "m"
+        for kind, arr, label, u in (("position", series.q, name, unit),
+                                    ("velocity", series.qd, name + "_dot", unit + "/s")):
+            path = f"timeseries/{kind}/{label}"
+            rec.log(path, rr.SeriesLines(names=f"{label} [{u}]", colors=[_series_colour(name)]), static=True)
+            rec.send_columns(path, indexes=idx, columns=rr.Scalars.columns(scalars=np.asarray(arr[:, k], float)))
+            entities.append(path)
+
+    # -- speed, V_cr, stability margin ------------------------------------------------------
+    st = t if series.state_t is None else np.asarray(series.state_t, dtype=float)
+    st_wall = series.wall_ns if series.state_t is None else series.state_wall_ns
+    if series.speed is not None and len(st):
+        path = "timeseries/speed/speed_kmh"
+        rec.log(path, rr.SeriesLines(names="speed [km/h]", colors=[(80, 160, 255)]), static=True)
+        rec.send_columns(path, indexes=_indexes(st, st_wall),
+                         columns=rr.Scalars.columns(scalars=np.asarray(series.speed, float) * 3.6))
+        entities.append(path)
+    if series.critical_speed is not None and len(st):
+        vcr = np.asarray(series.critical_speed, float)
+        ok = np.isfinite(vcr) & (vcr > 0)
+        if ok.any():
+            path = "timeseries/speed/critical_speed_kmh"
+            rec.log(path, rr.SeriesLines(names="V_cr [km/h]", colors=[(255, 150, 40)]), static=True)
+            rec.send_columns(path, indexes=_indexes(st[ok], None if st_wall is None else np.asarray(st_wall)[ok]),
+                             columns=rr.Scalars.columns(scalars=vcr[ok] * 3.6))
+            entities.append(path)
+    if series.max_real_eigenvalue is not None and len(st):
+        path = "timeseries/stability/max_real_eigenvalue"
+        rec.log(path, rr.SeriesLines(names="max Re(lambda) [1/s]", colors=[(200, 80, 200)]), static=True)
+        rec.send_columns(path, indexes=_indexes(st, st_wall),
+                         columns=rr.Scalars.columns(scalars=np.asarray(series.max_real_eigenvalue, float)))
+        entities.append(path)
+
+    # -- flange contact ------------------------------------------------------------------------
+    y1 = _column(series, "y1")
+    y2 = _column(series, "y2")
+    if series.flange_front is not None and series.flange_rear is not None:
+        ft = st if series.flange_t is None else np.asarray(series.flange_t, dtype=float)
+        fwall = st_wall if series.flange_t is None else series.flange_wall_ns
+        ff, fr = np.asarray(series.flange_front, bool), np.asarray(series.flange_rear, bool)
+        fy1 = np.interp(ft, t, y1) if len(t) > 1 else np.full(len(ft), y1[0])
+        fy2 = np.interp(ft, t, y2) if len(t) > 1 else np.full(len(ft), y2[0])
+    else:
+        ft, ff, fr, fwall = t, np.abs(y1) > delta, np.abs(y2) > delta, series.wall_ns
+        fy1, fy2 = y1, y2
+    for label, flags, colour in (("front", ff, _SERIES_COLOURS["1"]), ("rear", fr, _SERIES_COLOURS["2"])):
+        path = f"timeseries/flange_contact/{label}"
+        rec.log(path, rr.SeriesLines(names=f"flange contact {label}", colors=[colour]), static=True)
+        rec.send_columns(path, indexes=_indexes(ft, fwall), columns=rr.Scalars.columns(scalars=flags.astype(float)))
+        entities.append(path)
+    events = list(series.events)
+    flange_events = 0
+    colour_changes = {}
+    for wheelset, label, flags, ys, yname in ((1, "front", ff, fy1, "y1"), (2, "rear", fr, fy2, "y2")):
+        ch = _changes(flags)
+        colour_changes[wheelset] = ch
+        for i in ch:
+            if i == 0 and not flags[0]:
+                continue
+            side = "left" if ys[i] > 0 else "right"
+            if flags[i]:
+                text = (f"flange contact {label} wheelset ({side}): |{yname}| = {abs(ys[i]) * 1e3:.2f} mm "
+                        f"> delta = {delta * 1e3:.2f} mm")
+                level = "WARN"
+            else:
+                text = f"flange contact {label} wheelset ended ({yname} = {ys[i] * 1e3:.2f} mm)"
+                level = "INFO"
+            events.append(TextEvent(float(ft[i]), "flange_contact", text, level))
+            flange_events += 1
+
+    # -- text events -----------------------------------------------------------------------------
+    by_entity: Dict[str, List[TextEvent]] = {}
+    for ev in events:
+        by_entity.setdefault(ev.entity, []).append(ev)
+    parameter_events = 0
+    for entity, evs in sorted(by_entity.items()):
+        evs.sort(key=lambda e: e.t)
+        path = f"events/{entity}"
+        rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=[e.t for e in evs])],
+                         columns=rr.TextLog.columns(text=[e.text for e in evs], level=[e.level for e in evs]))
+        entities.append(path)
+        if entity == "parameters":
+            parameter_events = len(evs)
+
+    # -- 3-D scene -------------------------------------------------------------------------------
+    x_len = L1 + 1.6
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("world/rails", rr.LineStrips3D([[[-x_len, s * a, 0.0], [x_len, s * a, 0.0]] for s in (1, -1)],
+                                           radii=0.035, colors=[_RAIL]), static=True)
+    xs = np.arange(-x_len + 0.3, x_len, 0.6)
+    rec.log("world/sleepers", rr.Boxes3D(centers=[[x, 0.0, -0.12] for x in xs],
+                                         half_sizes=[[0.12, a + 0.45, 0.08]] * len(xs),
+                                         colors=[_SLEEPER], fill_mode="solid"), static=True)
+    entities += ["world/rails", "world/sleepers"]
+
+    lam_a = params.get("conicity", 0.05) / a
+    axis_y = [math.sin(math.pi / 4), 0.0, 0.0, math.cos(math.pi / 4)]  # cylinder axis z -> y
+    for wheelset, x0 in ((1, L1), (2, -L1)):
+        yi = _column(series, f"y{wheelset}")
+        zi = _column(series, f"z{wheelset}")
+        phii = _column(series, f"phi{wheelset}", fallback=lam_a * yi)  # 6-DOF: kinematic roll
+        psii = _column(series, f"psi{wheelset}")
+        path = f"world/wheelset_{wheelset}"
+        rec.log(path, rr.Cylinders3D(lengths=[0.14, 0.14, 2 * a], radii=[r0, r0, 0.07],
+                                     centers=[[0, a, 0], [0, -a, 0], [0, 0, 0]],
+                                     quaternions=[axis_y] * 3, fill_mode="solid",
+                                     labels=[f"wheelset {wheelset}", "", ""], show_labels=False),
+                static=True)
+        trans = np.column_stack([np.full(n, x0), E * yi, r0 + E * zi])
+        rec.send_columns(path, indexes=idx,
+                         columns=rr.Transform3D.columns(translation=trans, quaternion=_quat_yaw_roll(E * psii, E * phii)))
+        # colour: steel, red while in flange contact (logged only where it changes)
+        flags = ff if wheelset == 1 else fr
+        ch = colour_changes[wheelset] or [0]
+        cols = [[(_RED if flags[i] else _STEEL)] * 2 + [_GREY] for i in ch]
+        rec.send_columns(path, indexes=_indexes(ft[ch], None if fwall is None else np.asarray(fwall)[ch]),
+                         columns=rr.Cylinders3D.columns(colors=np.asarray(cols, dtype=np.uint8).reshape(-1, 3)).partition([3] * len(ch)))
+        entities.append(path)
+
+    yt = _column(series, "y_t")
+    psit = _column(series, "psi_t")
+    side = a + 0.35
+    rec.log("world/frame", rr.Boxes3D(centers=[[0, side, 0], [0, -side, 0], [0, 0, 0.05]],
+                                      half_sizes=[[L1 + 0.45, 0.09, 0.11], [L1 + 0.45, 0.09, 0.11],
+                                                  [0.22, side, 0.09]],
+                                      colors=[_FRAME], fill_mode="solid",
+                                      labels=["truck frame", "", ""], show_labels=False), static=True)
+    trans = np.column_stack([np.zeros(n), E * yt, np.full(n, r0 + 0.1)])
+    rec.send_columns("world/frame", indexes=idx,
+                     columns=rr.Transform3D.columns(translation=trans,
+                                                    quaternion=_quat_yaw_roll(E * psit, np.zeros(n))))
+    entities.append("world/frame")
+    return {"entities": entities, "flange_events": flange_events, "parameter_events": parameter_events}
+
+
+def truck_blueprint(series: Optional[TruckSeries] = None, *, compact: bool = False,
+                    play_state: Optional[str] = None):
+    """The default layout: 3-D view and events left, time series right.
+
+    Parameters
+    ----------
+    series : TruckSeries, optional
+        Used for the axis range of the speed plot.
+    compact : bool
+        Collapse the blueprint, selection and time panels (for screenshots).
+    play_state : {"paused", "playing", "following"}, optional
+        Initial play state of the time panel (viewer default: playing).
+    """
+    import rerun.blueprint as rrb
+
+    vmax = 0.0
+    if series is not None:
+        for arr in (series.speed, series.critical_speed):
+            if arr is not None and np.isfinite(arr).any():
+                vmax = max(vmax, float(np.nanmax(arr)) * 3.6)
+    speed_axis = rrb.ScalarAxis(range=(0.0, 1.15 * vmax)) if vmax > 0 else None
+    plots = [rrb.TimeSeriesView(origin="timeseries/position", name="lateral [m]",
+                                contents=["$origin/y1", "$origin/y2", "$origin/y_t"]),
+             rrb.TimeSeriesView(origin="timeseries/position", name="yaw [rad]",
+                                contents=["$origin/psi1", "$origin/psi2", "$origin/psi_t"]),
+             rrb.TimeSeriesView(origin="timeseries/speed", name="speed and V_cr [km/h]",
+                                axis_y=speed_axis),
+             rrb.TimeSeriesView(origin="timeseries/flange_contact", name="flange contact",
+                                axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)))]
+    view3d = rrb.Spatial3DView(
+        origin="world", name="truck (motion exaggerated)",
+        eye_controls=rrb.EyeControls3D(position=(3.3, -3.6, 2.4), look_target=(0.0, 0.0, 0.3),
+                                       eye_up=(0.0, 0.0, 1.0)))
+    left = rrb.Vertical(view3d, rrb.TextLogView(origin="events", name="events"), row_shares=[3, 1])
+    panels = []
+    time_kwargs: Dict[str, Any] = {"timeline": TIMELINE}
+    if play_state is not None:
+        time_kwargs["play_state"] = play_state
+    if compact:
+        panels = [rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed")]
+        time_kwargs["state"] = "collapsed"
+    return rrb.Blueprint(rrb.Horizontal(left, rrb.Vertical(*plots), column_shares=[3, 2]),
+                         rrb.TimePanel(**time_kwargs), *panels)
+
+
+def write_rrd(series: TruckSeries, path, exaggeration: float = 20.0, *, source: str = "",
+              blueprint: Any = True, recording_id: Optional[str] = None,
+              truncated: bool = False) -> RerunExportStats:
+    """Write a :class:`TruckSeries` to an ``.rrd`` file (headless).
+
+    Parameters
+    ----------
+    series : TruckSeries
+    path : str or os.PathLike
+        Output file (its folder is created).
+    exaggeration : float
+    source : str
+        For the statistics.
+    blueprint : bool or rerun blueprint
+        ``True``: :func:`truck_blueprint`; ``False``: none (the viewer picks a layout).
+    recording_id : str, optional
+        Default: a new UUID.
+
+    Returns
+    -------
+    RerunExportStats
+    """
+    import rerun as rr
+
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+    bp = truck_blueprint(series) if blueprint is True else (blueprint or None)
+    rec.save(path, default_blueprint=bp)
+    try:
+        if series.title:
+            rec.log("description", rr.TextDocument(series.title), static=True)
+        info = log_truck(rec, series, exaggeration)
+    finally:
+        rec.flush()
+        try:
+            rec.disconnect()
+        except Exception:  # noqa: BLE001  # pragma: no cover - older SDKs
+            pass
+    t = np.asarray(series.t, float)
+    return RerunExportStats(
+        path=path, samples=len(t), duration_s=float(t[-1] - t[0]) if len(t) else 0.0,
+        entities=tuple(info["entities"]), flange_events=info["flange_events"],
+        parameter_events=info["parameter_events"], file_bytes=os.path.getsize(path), source=source,
+        exaggeration=float(exaggeration), truncated=truncated)
+
+
+# --------------------------------------------------------------------------------------
+# From a simulate() run
+# --------------------------------------------------------------------------------------
+
+def series_from_response(response) -> TruckSeries:
+    """A :class:`TruckSeries` of a :class:`truck_dynamics.simulate.TimeResponse`.
+
+    Speed, V_cr and the spectral abscissa are constant over the run (computed from its
+    parameters; logged at the first and last sample); flange contact is ``|y_i| > delta``.
+    """
+    from ..model import build_model
+    from ..stability import critical_speed, spectral_abscissa
+
+    coords = tuple(response.coordinates)
+    n = len(coords)
+    x = np.asarray(response.x, dtype=float)
+    t = np.asarray(response.t, dtype=float)
+    p = response.params
+    params = dataclasses.asdict(p) if dataclasses.is_dataclass(p) else dict(p or {})
+    st = np.array([t[0], t[-1]]) if len(t) > 1 else t[:1].copy()
+    vcr = sa = None
+    try:
+        model = build_model(p, response.model)
+        r = critical_speed(model)
+        vcr = np.full(len(st), np.nan if r.critical_speed is None else r.critical_speed)
+        sa = np.full(len(st), spectral_abscissa(model, response.speed))
+    except Exception:  # noqa: BLE001 - parameters the model rejects: leave these series out
+        pass
+    title = (f"# truck_dynamics simulate\n\n{response.model}, V = {response.speed * 3.6:.1f} km/h, "
+             f"{t[-1] - t[0]:.2f} s ({getattr(response, 'method', '')})")
+    if vcr is not None and np.isfinite(vcr[0]):
+        title += f", V_cr = {vcr[0] * 3.6:.1f} km/h"
+    return TruckSeries(t=t, coordinates=coords, q=x[:, :n], qd=x[:, n:2 * n], state_t=st,
+                       speed=np.full(len(st), float(response.speed)), critical_speed=vcr,
+                       max_real_eigenvalue=sa, params=params, title=title)
+
+
+def response_to_rerun(time_response, path, exaggeration: float = 20.0) -> RerunExportStats:
+    """Write the rerun visualisation of a simulate() run to ``path`` (``.rrd``).
+
+    Parameters
+    ----------
+    time_response : truck_dynamics.simulate.TimeResponse
+    path : str or os.PathLike
+    exaggeration : float
+
+    Returns
+    -------
+    RerunExportStats
+    """
+    series = series_from_response(time_response)
+    return write_rrd(series, path, exaggeration, source="simulate")
+
+
+# --------------------------------------------------------------------------------------
+# From an MCAP recording
+# --------------------------------------------------------------------------------------
+
+_STATE_TOPIC_TYPE = "truck_dynamics_interfaces/msg/TruckState"
+_JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+_DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+_PARAMETER_EVENT_TYPE = "rcl_interfaces/msg/ParameterEvent"
+_DIAG_LEVELS = {0: "INFO", 1: "WARN", 2: "ERROR", 3: "WARN"}
+_DIAG_NAMES = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+
+
+def _stamp_of(msg, log_time_ns: int) -> int:
+    stamp = getattr(getattr(msg, "header", None), "stamp", None)
+    if stamp is None:
+        stamp = getattr(msg, "stamp", None)
+    if stamp is not None:
+        ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        if ns > 0:
+            return ns
+    return int(log_time_ns)
+
+
+def _parameter_value(value) -> Any:
+    """Python value of a decoded ``rcl_interfaces/ParameterValue`` (None when not set)."""
+    kind = int(getattr(value, "type", 0))
+    field = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
+             5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
+             8: "double_array_value", 9: "string_array_value"}.get(kind)
+    if field is None:
+        return None
+    v = getattr(value, field)
+    if isinstance(v, (bytes, bytearray)):
+        return list(v)
+    if not isinstance(v, (str, bool, int, float)) and hasattr(v, "__iter__"):
+        return list(v)
+    return v
+
+
+def _value_text(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, str):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value_text(x) for x in v) + "]"
+    return str(v)
+
+
+def series_from_mcap(path) -> Tuple[TruckSeries, Any]:
+    """A :class:`TruckSeries` of a recording of the ``truck_sim`` node.
+
+    Coordinates and rates from ``/truck/wheelset_states`` (JointState, by joint name),
+    or from the ``TruckState`` fields when there is no JointState topic; speed, V_cr,
+    margin and flange contact from ``TruckState``; annotations from ``/parameter_events``
+    and ``/diagnostics``. Topics are found by type, not name.
+
+    Returns
+    -------
+    (TruckSeries, McapSummary)
+
+    Raises
+    ------
+    McapFormatError
+        The file cannot be read, or holds neither JointState nor TruckState messages.
+    """
+    from .mcap_io import McapFormatError, read_messages, summarize
+
+    path = os.fspath(path)
+    summary = summarize(path)
+    by_type: Dict[str, List[str]] = {}
+    for name, ts in summary.topics.items():
+        by_type.setdefault(ts.type_name, []).append(name)
+    js_topics = sorted(by_type.get(_JOINT_STATE_TYPE, []))
+    if "/truck/wheelset_states" in js_topics:
+        js_topics = ["/truck/wheelset_states"]
+    ts_topics = sorted(by_type.get(_STATE_TOPIC_TYPE, []))
+    if "/truck/state" in ts_topics:
+        ts_topics = ["/truck/state"]
+    js_topics, ts_topics = js_topics[:1], ts_topics[:1]
+    if not js_topics and not ts_topics:
+        raise McapFormatError(path, "no truck state in the recording: expected a "
+                                    f"{_JOINT_STATE_TYPE} or {_STATE_TOPIC_TYPE} topic "
+                                    f"(found: {', '.join(sorted(summary.topics)) or 'none'})")
+    wanted = js_topics + ts_topics + sorted(by_type.get(_PARAMETER_EVENT_TYPE, [])) \
+        + sorted(by_type.get(_DIAGNOSTICS_TYPE, []))
+
+    coords = COORDINATES_10DOF
+    js_t, js_q, js_qd = [], [], []
+    st_t, st_q, st_qd, speed, vcr, sa, ffront, frear = [], [], [], [], [], [], [], []
+    raw_events: List[Tuple[int, str, str, str]] = []  # (ns, entity, text, level)
+    params = _default_params()
+    known: Dict[str, Any] = {}
+    diag_last: Dict[str, Tuple[int, str]] = {}
+    model_kind = ""
+    for rec in read_messages(path, wanted, decode=True, log_time_order=not summary.truncated):
+        msg = rec.ros_msg
+        if rec.type_name == _JOINT_STATE_TYPE:
+            names = list(msg.name)
+            pos = list(msg.position)
+            vel = list(msg.velocity)
+            idx = {nm: i for i, nm in enumerate(names)}
+            js_t.append(_stamp_of(msg, rec.log_time_ns))
+            js_q.append([float(pos[idx[c]]) if c in idx and idx[c] < len(pos) else np.nan for c in coords])
+            js_qd.append([float(vel[idx[c]]) if c in idx and idx[c] < len(vel) else np.nan for c in coords])
+        elif rec.type_name == _STATE_TOPIC_TYPE:
+            st_t.append(_stamp_of(msg, rec.log_time_ns))
+            st_q.append([float(getattr(msg, c)) for c in coords])
+            st_qd.append([float(getattr(msg, c + "_dot")) for c in coords])
+            speed.append(float(msg.speed))
+            vcr.append(float(msg.critical_speed) if msg.critical_speed_found else np.nan)
+            sa.append(float(msg.max_real_eigenvalue))
+            ffront.append(bool(msg.flange_contact_front))
+            frear.append(bool(msg.flange_contact_rear))
+            model_kind = model_kind or str(msg.model)
+        elif rec.type_name == _PARAMETER_EVENT_TYPE:
+            ns = _stamp_of(msg, rec.log_time_ns)
+            node = str(msg.node)
+            for kind, plist in (("new", msg.new_parameters), ("changed", msg.changed_parameters),
+                                ("deleted", msg.deleted_parameters)):
+                for prm in plist:
+                    name = str(prm.name)
+                    key = f"{node}:{name}"
+                    if kind == "deleted":
+                        text = f"{name} deleted"
+                        known.pop(key, None)
+                    else:
+                        value = _parameter_value(prm.value)
+                        if key in known and kind == "changed":
+                            text = f"{name}: {_value_text(known[key])} -> {_value_text(value)}"
+                        else:
+                            text = f"{name} = {_value_text(value)}"
+                        known[key] = value
+                        if name in params and isinstance(value, (int, float)) and not isinstance(value, bool):
+                            params[name] = float(value)
+                    raw_events.append((ns, "parameters", text, "INFO"))
+        elif rec.type_name == _DIAGNOSTICS_TYPE:
+            ns = _stamp_of(msg, rec.log_time_ns)
+            for status in msg.status:
+                level = int(status.level) if not isinstance(status.level, (bytes, bytearray)) \
+                    else int.from_bytes(status.level, "little")
+                state = (level, str(status.message))
+                if diag_last.get(status.name) != state:
+                    diag_last[status.name] = state
+                    raw_events.append((ns, "diagnostics",
+                                       f"{status.name}: {_DIAG_NAMES.get(level, level)} {status.message}",
+                                       _DIAG_LEVELS.get(level, "INFO")))
+
+    if js_t:
+        t_ns = np.asarray(js_t, dtype=np.int64)
+        q, qd = np.asarray(js_q, float), np.asarray(js_qd, float)
+    else:
+        t_ns = np.asarray(st_t, dtype=np.int64)
+        q, qd = np.asarray(st_q, float), np.asarray(st_qd, float)
+    if len(t_ns) == 0:
+        raise McapFormatError(path, "the recording holds no truck state messages"
+                                    + (" (truncated file)" if summary.truncated else ""))
+    # keep the coordinates actually present (a JointState with fewer names)
+    present = [k for k, c in enumerate(coords) if not np.all(np.isnan(q[:, k]))]
+    coords_present = tuple(coords[k] for k in present)
+    q, qd = np.nan_to_num(q[:, present]), np.nan_to_num(qd[:, present])
+    order = np.argsort(t_ns, kind="stable")
+    t_ns, q, qd = t_ns[order], q[order], qd[order]
+
+    all_ns = [t_ns[0]] + ([min(st_t)] if st_t else [])
+    base = int(min(all_ns))
+    wall = base >= _WALL_CLOCK_NS
+    origin = base if wall else 0
+
+    def rel(ns_arr) -> np.ndarray:
+        return (np.asarray(ns_arr, dtype=np.int64) - origin) * 1e-9
+
+    series = TruckSeries(t=rel(t_ns), coordinates=coords_present, q=q, qd=qd,
+                         wall_ns=t_ns if wall else None, params=params)
+    if st_t:
+        s_ns = np.asarray(st_t, dtype=np.int64)
+        so = np.argsort(s_ns, kind="stable")
+        s_ns = s_ns[so]
+        series.state_t = rel(s_ns)
+        series.state_wall_ns = s_ns if wall else None
+        series.speed = np.asarray(speed, float)[so]
+        series.critical_speed = np.asarray(vcr, float)[so]
+        series.max_real_eigenvalue = np.asarray(sa, float)[so]
+        series.flange_t = series.state_t
+        series.flange_wall_ns = series.state_wall_ns
+        series.flange_front = np.asarray(ffront, bool)[so]
+        series.flange_rear = np.asarray(frear, bool)[so]
+    series.events = [TextEvent(float((ns - origin) * 1e-9), entity, text, level)
+                     for ns, entity, text, level in raw_events]
+    duration = float(series.t[-1] - series.t[0])
+    series.title = (f"# truck_dynamics recording\n\n`{os.path.basename(path)}`: {model_kind or 'truck'}, "
+                    f"{len(series.t)} samples over {duration:.2f} s"
+                    + (f", V = {series.speed[0] * 3.6:.1f} km/h at the start" if series.speed is not None else "")
+                    + (f"; truncated file, {summary.recovered_messages} complete messages recovered"
+                       if summary.truncated else ""))
+    return series, summary
+
+
+def display_available() -> bool:
+    """``True`` when a graphical display is configured (``DISPLAY`` or ``WAYLAND_DISPLAY``)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _rerun_executable() -> Optional[str]:
+    candidate = os.path.join(os.path.dirname(sys.executable), "rerun")
+    if os.path.isfile(candidate) and os.access(candidate, os.X_OK):
+        return candidate
+    return shutil.which("rerun")
+
+
+def disable_analytics(rerun_exe: Optional[str] = None) -> None:
+    """Run ``rerun analytics disable`` (must precede any start of the viewer/CLI)."""
+    exe = rerun_exe or _rerun_executable()
+    if exe is None:
+        raise FileNotFoundError("the rerun command is not installed (pip install rerun-sdk)")
+    subprocess.run([exe, "analytics", "disable"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, timeout=60)
+
+
+def spawn_viewer(rrd_path) -> str:
+    """Open the rerun viewer on ``rrd_path`` when a display exists (detached).
+
+    Runs ``rerun analytics disable`` first. The viewer's own gRPC server is bound to
+    127.0.0.1 on a free port.
+
+    Returns
+    -------
+    str
+        ``"spawned"``, or why the viewer was not started.
+    """
+    if not display_available():
+        return "no display (DISPLAY/WAYLAND_DISPLAY unset): wrote the file only"
+    exe = _rerun_executable()
+    if exe is None:
+        return "the rerun viewer is not installed: wrote the file only"
+    disable_analytics(exe)
+    subprocess.Popen([exe, os.fspath(rrd_path), "--bind", "127.0.0.1", "--port", "auto"],
+                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                     start_new_session=True)
+    return "spawned"
+
+
+def mcap_to_rerun(path, out_rrd, exaggeration: float = 20.0, spawn: bool = False) -> RerunExportStats:
+    """Convert a recording of the node (MCAP) to a rerun ``.rrd`` visualisation.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.mcap`` file (a truncated one: its complete messages).
+    out_rrd : str or os.PathLike
+        Output ``.rrd``.
+    exaggeration : float
+        Scale of the 3-D motion (displacements and angles).
+    spawn : bool
+        Then open the viewer, if a display exists (see :func:`spawn_viewer`).
+
+    Returns
+    -------
+    RerunExportStats
+
+    Raises
+    ------
+    McapFormatError
+        Unreadable file, or no truck state in it.
+    ValueError
+        ``exaggeration`` not > 0.
+    """
+    if not (isinstance(exaggeration, (int, float)) and math.isfinite(exaggeration) and exaggeration > 0):
+        raise ValueError(f"--exaggeration must be a finite number > 0, got {exaggeration!r}")
+    series, summary = series_from_mcap(path)
+    stats = write_rrd(series, out_rrd, exaggeration, source=os.fspath(path), truncated=summary.truncated)
+    if spawn:
+        stats = dataclasses.replace(stats, viewer=spawn_viewer(out_rrd))
+    return stats
+
+
+def to_rerun_cli(args) -> int:
+    """``truck-dynamics to-rerun FILE -o OUT.rrd [--exaggeration X] [--spawn]``."""
+    stats = mcap_to_rerun(args.file, args.output, exaggeration=float(args.exaggeration),
+                          spawn=bool(getattr(args, "spawn", False)))
+    print(stats.summary())
+    if getattr(args, "spawn", False):
+        if stats.viewer == "spawned":
+            print("opened the rerun viewer (analytics disabled)")
+        else:
+            print(stats.viewer)
+    else:
+        print(f"open it with: rerun analytics disable && rerun {stats.path}")
+    return 0
