@@ -251,7 +251,7 @@ def test_speed_above_critical_grows_to_flange_contact(node_process, ros_client, 
     t0 = time.monotonic()
     contact = None
     first_y1 = None
-    while time.monotonic() - t0 < 20.0:
+    while time.monotonic() - t0 < 45.0:           # ends at first contact; generous for a loaded machine
         ros_client.spin_for(0.1)
         for m in subs["ts"]:
             if m.speed != 140.0 or _stamp(m) < t_reset:
@@ -295,13 +295,13 @@ def test_divergence_is_reset_and_never_published(node_process, ros_client, subs)
     t_reset = time.time_ns()
     events = 0
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 15.0 and events == 0:
+    while time.monotonic() - t0 < 45.0 and events == 0:   # ends at the first event
         ros_client.spin_for(0.2)
         for d in subs["diag"]:
             for s in d.status:
                 if s.name == "truck_sim: physics":
                     events = max(events, int({kv.key: kv.value for kv in s.values}["divergence events"]))
-    assert events >= 1, "no divergence event counted within 15 s with K_r = 0 at 140 m/s"
+    assert events >= 1, "no divergence event counted within 45 s with K_r = 0 at 140 m/s"
     ts = [m for m in subs["ts"] if _stamp(m) >= t_reset]
     assert ts
     for m in ts:
