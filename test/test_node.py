@@ -265,7 +265,7 @@ def test_speed_above_critical_grows_to_flange_contact(node_process, ros_client, 
         if contact is not None and hunting_diag:
             break
     assert first_y1 is not None and first_y1 < params.delta       # it grows, not placed there
-    assert contact is not None, "no flange contact within 20 s at 140 m/s"
+    assert contact is not None, "no flange contact within 45 s at 140 m/s"
     assert abs(contact.y1) > params.delta
     assert not contact.stable and contact.max_real_eigenvalue > 0
     assert contact.critical_speed_found and _rel(contact.critical_speed, vcr) < 1e-9
