@@ -34,8 +34,8 @@ truck_sim:
     delta: 0.00923          # [m] flange clearance between wheel and rail
     h_f: 0.03               # [m] wheel flange height
     f_11: 2212000.0         # [N] lateral creep force coefficient
-    f_12: 3120.0            # [N m^2] lateral/spin creep force coefficient
-    f_22: 16.0              # [N] spin creep force coefficient
+    f_12: 3120.0            # [N m] lateral/spin creep force coefficient (Appendix A prints N m^2)
+    f_22: 16.0              # [N m^2] spin creep moment coefficient (Appendix A prints N)
     f_33: 2563000.0         # [N] longitudinal creep force coefficient
     W: 56000.0              # [N] axle load
     # --- simulation / node settings ---

@@ -14,6 +14,13 @@ def test_names_are_exactly_the_issue_list():
     assert list(PARAMETER_NAMES) == REQUIRED
 
 
+def test_creep_coefficient_units_follow_the_equations():
+    """f_12 multiplies a spin creepage [1/m] into a force, f_22 into a moment (Appendix A swaps them)."""
+    from truck_dynamics.parameters import spec
+
+    assert (spec("f_11").unit, spec("f_12").unit, spec("f_22").unit, spec("f_33").unit) == ("N", "N m", "N m^2", "N")
+
+
 def test_defaults_are_appendix_a():
     p = TruckParameters()
     assert (p.m_w, p.m_t, p.I_wx, p.I_wy, p.I_tz) == (1117.9, 350.26, 608.1, 72.0, 105.2)

@@ -89,6 +89,21 @@ def cmd_critical_speed(args) -> int:
     return 0
 
 
+def cmd_sensitivity(args) -> int:
+    from .model import build_model
+    from .sensitivity import sensitivities
+
+    if args.top is not None and args.top < 1:
+        raise UsageError(f"--top must be >= 1, got {args.top}")
+    lo, hi = _speed_range(args)
+    r = sensitivities(build_model(_params_from_args(args), args.model), v_min=lo, v_max=hi)
+    if args.json:
+        _print_json(r.to_dict(top=args.top))
+    else:
+        print(r.table(top=args.top))
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from .studies import sweep, sweep_values
 
@@ -258,6 +273,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_args(p)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_critical_speed)
+
+    p = sub.add_parser("sensitivity", help="dV_cr/dp of every parameter, ranked by elasticity")
+    _add_model_args(p)
+    p.add_argument("--top", type=int, default=None, metavar="N", help="print only the N largest |elasticity|")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_sensitivity)
 
     p = sub.add_parser("sweep", help="V_cr over one parameter")
     p.add_argument("name", help="parameter name (see config/truck.yaml)")

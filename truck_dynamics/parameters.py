@@ -131,8 +131,8 @@ PARAMETER_TABLE: tuple[ParameterSpec, ...] = (
     _positive("delta", "m", 0.00923, 0.1, "length", "flange clearance between wheel and rail"),
     _positive("h_f", "m", 0.030, 0.2, "length", "wheel flange height"),
     _positive("f_11", "N", 2.212e6, 1e9, "creep", "lateral creep force coefficient"),
-    _positive("f_12", "N m^2", 3120.0, 1e9, "creep", "lateral/spin creep force coefficient"),
-    _positive("f_22", "N", 16.0, 1e9, "creep", "spin creep force coefficient"),
+    _positive("f_12", "N m", 3120.0, 1e9, "creep", "lateral/spin creep force coefficient (Appendix A prints N m^2)"),
+    _positive("f_22", "N m^2", 16.0, 1e9, "creep", "spin creep moment coefficient (Appendix A prints N)"),
     _positive("f_33", "N", 2.563e6, 1e9, "creep", "longitudinal creep force coefficient"),
     _positive("W", "N", 5.6e4, 1e7, "load", "axle load"),
 )
