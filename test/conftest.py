@@ -199,3 +199,22 @@ def start_node(ros_domain, tmp_path):
         if node.proc.poll() is None:
             node.proc.kill()
             node.proc.wait(5)
+
+
+@pytest.fixture
+def cli():
+    """Run the installed ``truck-dynamics`` console script as a user would.
+
+    Returns a function ``run(*args, check=True) -> CompletedProcess``; with ``check`` a
+    non-zero exit fails the test with the command's stderr.
+    """
+    exe = str(Path(PYTHON).with_name("truck-dynamics"))
+
+    def run(*args, check=True):
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        res = subprocess.run([exe, *args], capture_output=True, text=True, timeout=120, env=env)
+        if check:
+            assert res.returncode == 0, res.stderr
+        return res
+
+    return run

@@ -1,27 +1,13 @@
 """The command line, run as a user would (a real subprocess of the console script)."""
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from truck_dynamics.stability import critical_speed
 
-EXE = Path(sys.executable).with_name("truck-dynamics")
 
-
-def run(*args, check=True):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    r = subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=120, env=env)
-    if check:
-        assert r.returncode == 0, r.stderr
-    return r
-
-
-def test_critical_speed_json_keys_and_value():
-    out = json.loads(run("critical-speed", "--json").stdout)
+def test_critical_speed_json_keys_and_value(cli):
+    out = json.loads(cli("critical-speed", "--json").stdout)
     for key in ("model", "critical_speed_m_s", "critical_speed_kmh", "hunting_frequency_hz",
                 "unstable_at_all_speeds", "stable_in_search_range", "mode"):
         assert key in out
@@ -31,8 +17,8 @@ def test_critical_speed_json_keys_and_value():
     assert 0 <= amp <= 1 and -180 <= phase <= 180
 
 
-def test_critical_speed_with_config_and_set(tmp_path):
-    out = json.loads(run("critical-speed", "--model", "6dof", "--config", "config/truck.yaml",
+def test_critical_speed_with_config_and_set(cli, tmp_path):
+    out = json.loads(cli("critical-speed", "--model", "6dof", "--config", "config/truck.yaml",
                          "--set", "conicity=0.2", "--json").stdout)
     assert out["model"] == "6dof" and out["critical_speed_kmh"] < 563.9
 
@@ -48,16 +34,16 @@ def test_critical_speed_with_config_and_set(tmp_path):
     (["sweep", "K_px", "--from", "-1", "--to", "5", "--points", "3"], "K_px=-1 is out of range"),
     (["critical-speed", "--config", "no/such/file.yaml"], "No such file"),
 ])
-def test_bad_input_is_one_line_without_traceback(args, message):
-    r = run(*args, check=False)
+def test_bad_input_is_one_line_without_traceback(cli, args, message):
+    r = cli(*args, check=False)
     assert r.returncode == 2
     assert message in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_sweep_csv_and_plot(tmp_path):
+def test_sweep_csv_and_plot(cli, tmp_path):
     csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
-    run("sweep", "K_px", "--from", "1e5", "--to", "1e7", "--points", "6", "--log", "--model", "both",
+    cli("sweep", "K_px", "--from", "1e5", "--to", "1e7", "--points", "6", "--log", "--model", "both",
         "--conicity", "0.05", "--conicity", "0.2", "--csv", str(csv_path), "--plot", str(png))
     lines = csv_path.read_text().splitlines()
     assert lines[0].startswith("parameter,value,model,conicity,critical_speed_m_s")
@@ -65,8 +51,8 @@ def test_sweep_csv_and_plot(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_simulate_json_reports_flange_contact_above_vcr():
-    out = json.loads(run("simulate", "--speed-kmh", "500", "--duration", "4", "--json").stdout)
+def test_simulate_json_reports_flange_contact_above_vcr(cli):
+    out = json.loads(cli("simulate", "--speed-kmh", "500", "--duration", "4", "--json").stdout)
     y1 = out["y1"]
     assert max(abs(v) for v in y1) > 0.00923
     assert out["wheel_lift"]["below_flange_height"] is True

@@ -1,9 +1,5 @@
 """dV_cr/dp from eigenvalue derivatives against finite differences of V_cr itself."""
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +15,6 @@ from truck_dynamics.sensitivity import (
 )
 from truck_dynamics.stability import critical_speed
 
-EXE = Path(sys.executable).with_name("truck-dynamics")
 
 #: Non-default point: conicity raised, primary yaw/lateral damping switched on
 #: (then L_2 enters), so nothing depends on Appendix A being special.
@@ -156,16 +151,10 @@ def test_ranked_to_dict_and_plot():
 
 
 # --------------------------------------------------------------------------- CLI
-def run(*args, check=True):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    res = subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=120, env=env)
-    if check:
-        assert res.returncode == 0, res.stderr
-    return res
 
 
-def test_cli_json_keys_and_ranking():
-    out = json.loads(run("sensitivity", "--model", "6dof", "--set", "conicity=0.2", "--json").stdout)
+def test_cli_json_keys_and_ranking(cli):
+    out = json.loads(cli("sensitivity", "--model", "6dof", "--set", "conicity=0.2", "--json").stdout)
     for key in ("model", "critical_speed_m_s", "critical_speed_kmh", "hunting_frequency_hz",
                 "eigenvalue", "dlambda_dV", "parameters"):
         assert key in out
@@ -181,8 +170,8 @@ def test_cli_json_keys_and_ranking():
     assert rows[0]["dVcr_dp"] == pytest.approx(api.ranked()[0].dVcr_dp, rel=1e-9)
 
 
-def test_cli_table_top():
-    lines = run("sensitivity", "--top", "4").stdout.strip().splitlines()
+def test_cli_table_top(cli):
+    lines = cli("sensitivity", "--top", "4").stdout.strip().splitlines()
     assert lines[0].startswith("10dof: V_cr = 411.26 km/h")
     assert len(lines) == 2 + 4
     assert [ln.split()[1] for ln in lines[2:]] == [row.name for row in analytic("10dof", {}).ranked()[:4]]
@@ -193,8 +182,8 @@ def test_cli_table_top():
     (["sensitivity", "--v-max-kmh", "100"], "stable over the whole search range"),
     (["sensitivity", "--set", "K_px=-1"], "K_px=-1 is out of range"),
 ])
-def test_cli_errors_are_one_line(args, message):
-    res = run(*args, check=False)
+def test_cli_errors_are_one_line(cli, args, message):
+    res = cli(*args, check=False)
     assert res.returncode == 2
     assert message in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
