@@ -196,6 +196,138 @@ def _save_plot(ax, path) -> None:
     ax.figure.savefig(path, dpi=120)
 
 
+# --------------------------------------------------------------------------- stability studies
+def _executor(args):
+    """In-process (``None``) or a Dask executor for ``--workers`` / ``--scheduler``."""
+    import contextlib
+
+    if getattr(args, "scheduler", None) or getattr(args, "workers", None) is not None:
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        from .distributed import dask_executor
+
+        return dask_executor(workers=args.workers, scheduler=args.scheduler)
+    return contextlib.nullcontext(None)
+
+
+def _study_progress(total: int, desc: str):
+    update, close = _progress(total, desc)
+    return (None if update is None else (lambda done, _total: update(done))), close
+
+
+def _axis(name, rng, points, log):
+    from .maps import CONICITY_RANGE
+    from .studies import sweep_values
+
+    if rng is None:
+        if name != "conicity":
+            raise UsageError(f"give the range of {name} with its --x-range/--y-range FROM TO")
+        rng = CONICITY_RANGE
+    return sweep_values(rng[0], rng[1], points, log)
+
+
+def cmd_map(args) -> int:
+    from .maps import stability_map
+
+    if args.chunk_size < 1:
+        raise UsageError(f"--chunk-size must be >= 1, got {args.chunk_size}")
+    params = _params_from_args(args)
+    x = _axis(args.x, args.x_range, args.x_points, args.x_log)
+    y = _axis(args.y, args.y_range, args.y_points, args.y_log)
+    lo, hi = _speed_range(args)
+    update, close = _study_progress(len(x) * len(y), f"map {args.x} x {args.y}")
+    try:
+        with _executor(args) as ex:
+            res = stability_map(args.x, x, args.y, y, params=params, kind=args.model, v_min=lo, v_max=hi,
+                                out=args.csv, executor=ex, progress=update, chunk_size=args.chunk_size,
+                                method=args.method)
+    finally:
+        close()
+    if args.plot:
+        _save_plot(res.plot(), args.plot)
+    if args.json:
+        _print_json(res.to_dict())
+    elif not args.csv:
+        corner = f"{args.y} | {args.x}"
+        print(f"{corner:>22s} " + " ".join(f"{v:10.4g}" for v in res.x) + "   [V_cr km/h]")
+        for i, yv in enumerate(res.y):
+            print(f"{yv:22.6g} " + " ".join(f"{v * 3.6:10.1f}" for v in res.critical_speed[i]))
+    return 0
+
+
+def cmd_uncertainty(args) -> int:
+    from dataclasses import replace
+
+    from .uncertainty import UncertaintySpec, run_uncertainty
+
+    spec = UncertaintySpec.from_yaml(args.file)
+    changes = {k: v for k, v in (("samples", args.samples), ("seed", args.seed), ("method", args.method),
+                                 ("kind", args.model)) if v is not None}
+    if args.no_sobol:
+        changes["sobol"] = False
+    if changes.get("samples", 2) < 2:
+        raise UsageError(f"--samples must be >= 2, got {args.samples}")
+    spec = replace(spec, **changes)
+    update, close = _study_progress(spec.evaluations, "uncertainty")
+    try:
+        with _executor(args) as ex:
+            res = run_uncertainty(spec, params=_params_from_args(args), out=args.csv, executor=ex,
+                                  progress=update, chunk_size=args.chunk_size)
+    finally:
+        close()
+    if args.plot:
+        _save_plot(res.plot()[0], args.plot)
+    if args.json:
+        _print_json(res.to_dict())
+    else:
+        print(res.summary())
+    return 0
+
+
+def cmd_root_locus(args) -> int:
+    import numpy as np
+
+    from .model import build_model
+    from .modes import track_modes
+
+    if not (0 < args.from_kmh < args.to_kmh) or args.points < 2:
+        raise UsageError("root-locus needs 0 < --from-kmh < --to-kmh and --points >= 2")
+    model = build_model(_params_from_args(args), args.model)
+    res = track_modes(model, np.linspace(args.from_kmh, args.to_kmh, args.points) / 3.6)
+    if args.csv:
+        import csv
+
+        with open(args.csv, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(["speed_kmh", "branch", "label", "real_per_s", "imag_per_s"])
+            w.writerows(res.to_rows())
+    if args.plot:
+        _save_plot(res.plot()[0], args.plot)
+    if args.json:
+        _print_json(res.to_dict())
+    else:
+        crit = res.critical_branch()
+        if res.critical is not None:
+            print(res.critical.summary())
+        print(f"{'branch':>6s}  {'label':48s} {'Re at ' + str(args.to_kmh) + ' km/h':>18s} {'f [Hz]':>8s}")
+        for j in res.upper:
+            lam = res.eigenvalues[-1, j]
+            mark = "  <- crosses at V_cr" if j == crit else ""
+            print(f"{j:6d}  {res.labels[j]:48s} {lam.real:18.4f} {abs(lam.imag) / (2 * np.pi):8.3f}{mark}")
+    return 0
+
+
+def _add_study_args(p):
+    p.add_argument("--method", choices=("fast", "certified", "exact"), default="fast",
+                   help="V_cr method (default fast; certified: proven, slower)")
+    p.add_argument("--workers", type=int, default=None, metavar="N", help="run on a local Dask cluster of N workers")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on an existing Dask scheduler")
+    p.add_argument("--chunk-size", type=int, default=2000, help="V_cr evaluations per task (default 2000)")
+    p.add_argument("--csv", metavar="FILE", help="results, written as chunks finish; rerun to resume")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--json", action="store_true")
+
+
 # --------------------------------------------------------------------------- ROS commands
 def cmd_node(args) -> int:  # reached only for "node --help" (see main)
     from .ros import run_node
@@ -313,6 +445,42 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("figures", help="regenerate the paper's Figs 3-11 (PNG + CSV)")
     p.add_argument("--out", default="figures", metavar="DIR")
     p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("map", help="stability map: V_cr over two parameters (heat map + contours, CSV)")
+    p.add_argument("x", help="parameter on the x axis")
+    p.add_argument("y", nargs="?", default="conicity", help="parameter on the y axis (default conicity)")
+    p.add_argument("--x-range", type=float, nargs=2, metavar=("FROM", "TO"))
+    p.add_argument("--y-range", type=float, nargs=2, metavar=("FROM", "TO"),
+                   help="default for conicity: 0.05 (new) to 0.4 (worn)")
+    p.add_argument("--x-points", type=int, default=25)
+    p.add_argument("--y-points", type=int, default=15)
+    p.add_argument("--x-log", action="store_true")
+    p.add_argument("--y-log", action="store_true")
+    _add_model_args(p)
+    _add_study_args(p)
+    p.set_defaults(func=cmd_map)
+
+    p = sub.add_parser("uncertainty", help="V_cr distribution and Sobol indices from a YAML of distributions")
+    p.add_argument("file", help="e.g. config/uncertainty.yaml")
+    p.add_argument("--samples", type=int, default=None, help="override the base sample size")
+    p.add_argument("--seed", type=int, default=None, help="override the seed")
+    p.add_argument("--no-sobol", action="store_true", help="Monte Carlo only")
+    p.add_argument("--model", choices=("10dof", "6dof"), default=None, help="override the model of the file")
+    p.add_argument("--config", metavar="FILE", help="params file for the parameters without a distribution")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (SI units); repeatable")
+    _add_study_args(p)
+    p.set_defaults(method=None)
+    p.set_defaults(func=cmd_uncertainty)
+
+    p = sub.add_parser("root-locus", help="eigenvalue branches tracked over speed, labelled by mode")
+    _add_model_args(p, speed_range=False)
+    p.add_argument("--from-kmh", type=float, default=5.0)
+    p.add_argument("--to-kmh", type=float, default=600.0)
+    p.add_argument("--points", type=int, default=240)
+    p.add_argument("--csv", metavar="FILE")
+    p.add_argument("--plot", metavar="FILE.png")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_root_locus)
 
     p = sub.add_parser("node", help="run the ROS 2 node truck_sim (arguments after it go to ROS)")
     p.add_argument("ros_args", nargs=argparse.REMAINDER, help="e.g. --ros-args --params-file config/truck.yaml")
