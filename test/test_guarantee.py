@@ -128,3 +128,14 @@ def test_fast_and_certified_agree_with_the_exact_candidate_set(kpx, kpy, csx, la
         if ref.critical_speed is not None:
             # the same crossing (definitions of the root agree to the rounding tolerance of alpha)
             assert r.critical_speed == pytest.approx(ref.critical_speed, rel=1e-6), method
+
+
+def test_all_methods_find_alpha_zero_when_a_node_lands_on_the_crossing():
+    """Regression: a stable midpoint of the exact method fell inside the rounding band of a slow
+    crossing (alpha ~ +1e-10 < tol); refining alpha - tol then reported V_cr 1e-6 too high."""
+    m = build_model(TruckParameters().with_updates(K_px=5228626.0, K_py=1e4, C_sx=1e3, conicity=0.25))
+    speeds = {meth: critical_speed(m, method=meth).critical_speed for meth in ("fast", "certified", "exact")}
+    for meth, v in speeds.items():
+        assert v == pytest.approx(speeds["exact"], rel=1e-9), speeds
+        # just below: not unstable; just above: unstable -- the crossing of alpha itself
+        assert spectral_abscissa(m, v * (1 - 1e-7)) < 0 < spectral_abscissa(m, v * (1 + 1e-7)), meth

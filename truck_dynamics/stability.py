@@ -419,6 +419,14 @@ def _root_of_abscissa(system: LateralSystem, a: float, b: float) -> float:
     when ``a`` is stable only within the rounding tolerance.
     """
     shift = system.abscissa(a)[0] >= 0
+    if shift:
+        # ``a`` sits on the crossing within rounding: step down to a strictly stable
+        # point so that the root found is alpha = 0 itself, as on every other path
+        for k in range(10, 2, -1):
+            a2 = a * (1 - 10.0 ** -k)
+            if system.abscissa(a2)[0] < 0:
+                a, shift = a2, False
+                break
 
     def f(v):
         x, t = system.abscissa(v)
