@@ -693,7 +693,8 @@ class TruckSimNode(Node):
         if self._closed:
             return
         self._closed = True
-        self._stab_pool.shutdown(wait=False, cancel_futures=True)
+        # wait for a running V_cr job (milliseconds): it must not touch rclpy after destroy
+        self._stab_pool.shutdown(wait=True, cancel_futures=True)
         rec, self._recorder = self._recorder, None
         if rec is not None:
             stats = rec.close(timeout=10.0)
