@@ -23,6 +23,13 @@ from pathlib import Path
 import pytest
 
 import truck_dynamics  # noqa: F401  (before numpy: single-threaded BLAS, see truck_dynamics/__init__.py)
+from hypothesis import settings
+
+# CI (CI=true): the same hypothesis examples every run, so a red build is reproducible;
+# locally the examples keep changing and keep exploring.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() \
