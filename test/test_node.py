@@ -309,7 +309,8 @@ def test_divergence_is_reset_and_never_published(node_process, ros_client, subs)
         assert all(math.isfinite(v) for v in vals)
         assert abs(m.y1) <= 0.1 and abs(m.y2) <= 0.1 and abs(m.y_t) <= 0.1
     assert max(abs(m.y1) for m in ts) > 0.05                   # it did grow first
-    assert any(m.step < ts[0].step for m in ts)                 # reset: step count restarted
+    # the divergence reset restarted the step count: it drops somewhere in the stream
+    assert any(b.step < a.step for a, b in zip(ts, ts[1:])), [m.step for m in ts][:50]
     [(_, ok, reason)] = ros_client.set_parameters({"K_r": 1.617e7})
     assert ok, reason
 
