@@ -1,4 +1,4 @@
-"""Critical hunting speed by Lyapunov's indirect method (Lee & Cheng, Sec. 3), with a proof.
+"""Critical hunting speed by Lyapunov's indirect method (Lee & Cheng, Sec. 3): fast, certified, exact.
 
 The truck is asymptotically stable at speed ``V`` when every eigenvalue of
 ``A(V)`` (eq 25) has a negative real part.  The critical hunting speed is the
