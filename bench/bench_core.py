@@ -16,10 +16,10 @@ import truck_dynamics  # noqa: F401  (first: single-threaded BLAS, see truck_dyn
 import argparse
 import os
 import platform
-import statistics
-import time
 
 import numpy as np
+
+from _timing import timed
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
@@ -28,14 +28,6 @@ from truck_dynamics.simulate import rk_step, simulate
 from truck_dynamics.stability import KMH, critical_speed, spectral_abscissa
 from truck_dynamics.studies import sweep, sweep_values
 
-
-def timed(fn, repeat):
-    out, times = None, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return out, statistics.median(times), min(times)
 
 
 def naive_vcr(model):

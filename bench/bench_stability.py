@@ -19,12 +19,13 @@ import truck_dynamics  # noqa: F401  (first: single-threaded BLAS, see truck_dyn
 import argparse
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from _timing import timed
 
 from truck_dynamics.model import build_model
 from truck_dynamics.parameters import PARAMETER_TABLE, TruckParameters
@@ -33,14 +34,6 @@ from truck_dynamics.studies import sweep, sweep_values
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
 
-
-def timed(fn, repeat):
-    out, times = None, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return out, statistics.median(times), min(times)
 
 
 def random_params(rng, n):

@@ -7,7 +7,6 @@ in-process or on Dask).  numpy only; matplotlib inside :meth:`StabilityMap.plot`
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 
@@ -15,7 +14,7 @@ import numpy as np
 
 from .parameters import TruckParameters, spec
 from .stability import KMH
-from .studies import STATUS, DEFAULT_CHUNK, StudySpec, run_study
+from .studies import STATUS, DEFAULT_CHUNK, StudySpec, run_study, write_rows_csv
 
 __all__ = ["CONICITY_RANGE", "conicity_axis", "StabilityMap", "stability_map"]
 
@@ -62,11 +61,7 @@ class StabilityMap:
                        "status": STATUS[int(self.status[i, j])]}
 
     def to_csv(self, path) -> None:
-        rows = list(self.to_rows())
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_rows_csv(path, self.to_rows())
 
     def to_dict(self) -> dict:
         def clean(a):

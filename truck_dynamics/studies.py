@@ -35,6 +35,15 @@ __all__ = ["SweepCurve", "SweepResult", "sweep", "sweep_values", "StudySpec", "S
            "evaluate_rows", "InProcessExecutor", "STATUS", "DEFAULT_CHUNK"]
 
 
+def write_rows_csv(path, rows) -> None:
+    """Write an iterable of dicts (one result row each) as a CSV with a header."""
+    rows = list(rows)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
 def sweep_values(start: float, stop: float, points: int, log: bool = False) -> np.ndarray:
     """``points`` values from ``start`` to ``stop`` (geometric if ``log``)."""
     if points < 2:
@@ -91,11 +100,7 @@ class SweepResult:
                        "status": s}
 
     def to_csv(self, path) -> None:
-        rows = list(self.to_rows())
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write_rows_csv(path, self.to_rows())
 
     def to_dict(self) -> dict:
         def clean(a):

@@ -1,0 +1,13 @@
+"""Timing helper shared by the benchmark scripts (run them as ``python bench/<script>.py``)."""
+import statistics
+import time
+
+
+def timed(fn, repeat):
+    """``(last result, median seconds, min seconds)`` of ``repeat`` calls of ``fn``."""
+    out, times = None, []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return out, statistics.median(times), min(times)
