@@ -200,14 +200,12 @@ class Stepper:
             for _ in range(n):
                 self.x = rk_step(f, self.t, self.x, self.dt)
                 self.steps += 1
-                self.t = self.steps * self.dt if self.steps else 0.0
+                self.t = self.steps * self.dt
             return
         for _ in range(n):
             self._exact_step()
             self.steps += 1
-        self.t = self._t0 + self.steps * self.dt
-
-    _t0 = 0.0
+        self.t = self.steps * self.dt
 
     def _exact_step(self) -> None:
         h_left = self.dt
