@@ -73,6 +73,8 @@ _MAX_STALLED = 3
 _MAX_PROPOSALS = 40
 #: Models per lock-step batch in :func:`critical_speeds`.
 _MODELS_PER_BATCH = 128
+#: Relative distances below a located crossing of the nodes that close the proof on it.
+_APPROACH = (3e-2, 3e-3, 3e-4, 3e-5)
 
 
 def _as_model(model, kind="10dof") -> TruckModel:
@@ -249,6 +251,7 @@ class _Search:
         self.rounds = 0
         self.stalled = 0
         self.outcome: str | None = None     # "unstable", "stable", "critical", "fallback"
+        self.root: tuple[float, float] | None = None   # (unstable_at, root of alpha below it)
         ratio = 1.2
         n = max(int(first), 2)
         self.pending = sorted(set([lo * ratio**j for j in range(n) if lo * ratio**j < hi] + [min(hi, lo * ratio**n)]))
@@ -338,9 +341,28 @@ class _Search:
         k = min(int((b - a) / step) + 1, 8)
         return list(a + (b - a) * (np.arange(k) + 0.5) / k)
 
+    def crossing(self) -> float:
+        """The root of the spectral abscissa just below ``unstable_at`` (Brent; cached)."""
+        u = self.unstable_at
+        if self.root is None or not (self.root[1] < u and self.root[0] >= u):
+            below = [n[0] for n in self.nodes if not n[1] and n[0] < u]
+            self.root = (u, _root_of_abscissa(self.sys, max(below + [self.cover or self.lo]), u))
+            self.evaluations += 12
+        return self.root[1]
+
     def _approach(self, a: float, end: float, n) -> list[float]:
         """Nodes beyond the chain ending at ``a`` (node ``n``), towards ``end``."""
         rho = self._rho(n)
+        u = self.unstable_at
+        if end == u:
+            # the crossing is bracketed: locate it on the spectral abscissa, then place nodes
+            # just below it (the certificate closes the gap quadratically) and, if needed, an
+            # unstable node just above it
+            p = self.crossing()
+            props = [p * (1 - d) for d in _APPROACH if p * (1 - d) > a]
+            if u > p * (1 + 0.5 * CERTIFY_REL_GAP):
+                props += [p * (1 + 0.1 * CERTIFY_REL_GAP), p * (1 + 0.3 * CERTIFY_REL_GAP)]
+            return props or [0.5 * (a + p)]
         p = n[0] + n[4] / n[5] if n[5] > 0 else math.inf      # first-order predicted crossing
         target = min(p, end)
         g = target - a
@@ -348,12 +370,15 @@ class _Search:
             # at the predicted crossing: find the instability just above it
             return [p * (1 + k * CERTIFY_REL_GAP) for k in (0.5, 2, 10, 100, 1e4)] + [a * (1 + 0.9 * rho)]
         if math.isfinite(target) and 0 < g < 3 * rho * a:
-            # close in on the predicted crossing from below, and look just beyond it
-            fr = (0.6, 0.25, 6e-2, 1e-2, 1e-3, 5e-5, 1e-6, 1e-8)
-            props = [target - g * f for f in fr if g * f > 0.2 * CERTIFY_REL_GAP * target]
+            # a crossing is predicted but not yet bracketed: the usual steps up to it, and
+            # probes beyond it to find an unstable node (then the branch above takes over)
+            props, v = [], a * (1 + 0.9 * rho)
+            while len(props) < 6 and v < target:
+                props.append(v)
+                v *= 1 + 1.8 * rho
             if target < end:
-                props.append(target + max(0.3 * g, 2 * CERTIFY_REL_GAP * target))
-            return props
+                props += [target * 1.02, target * 1.08]
+            return props or [0.5 * (a + target)]
         props, v = [], a * (1 + 0.9 * rho)
         while len(props) < 12 and v < end:
             props.append(v)
@@ -401,7 +426,9 @@ def _finish(s: _Search, model: TruckModel, with_mode: bool) -> CriticalSpeedResu
         return CriticalSpeedResult(critical_speed=None, hunting_frequency=None, eigenvalue=None, mode={},
                                    unstable_at_all_speeds=False, stable_in_search_range=True,
                                    certified_stable_to=s.hi, **base)
-    vc = _root_of_abscissa(s.sys, s.cover, s.unstable_at)
+    vc = s.crossing()
+    if not s.cover <= vc <= s.unstable_at:
+        vc = _root_of_abscissa(s.sys, s.cover, s.unstable_at)
     lam = s.top_eigenvalue
     mode = {}
     if with_mode:
