@@ -341,13 +341,23 @@ class _Search:
         k = min(int((b - a) / step) + 1, 8)
         return list(a + (b - a) * (np.arange(k) + 0.5) / k)
 
+    @staticmethod
+    def _steps(a: float, rho: float, until: float, count: int) -> list[float]:
+        """Up to ``count`` nodes beyond the chain end ``a``, spaced for a relative radius ``rho``, below ``until``."""
+        props, v = [], a * (1 + 0.9 * rho)
+        while len(props) < count and v < until:
+            props.append(v)
+            v *= 1 + 1.8 * rho
+        return props
+
     def crossing(self) -> float:
         """The root of the spectral abscissa just below ``unstable_at`` (Brent; cached)."""
         u = self.unstable_at
         if self.root is None or not (self.root[1] < u and self.root[0] >= u):
             below = [n[0] for n in self.nodes if not n[1] and n[0] < u]
-            self.root = (u, _root_of_abscissa(self.sys, max(below + [self.cover or self.lo]), u))
-            self.evaluations += 12
+            root, calls = _root_of_abscissa(self.sys, max(below + [self.cover or self.lo]), u, count=True)
+            self.root = (u, root)
+            self.evaluations += calls
         return self.root[1]
 
     def _approach(self, a: float, end: float, n) -> list[float]:
@@ -372,17 +382,11 @@ class _Search:
         if math.isfinite(target) and 0 < g < 3 * rho * a:
             # a crossing is predicted but not yet bracketed: the usual steps up to it, and
             # probes beyond it to find an unstable node (then the branch above takes over)
-            props, v = [], a * (1 + 0.9 * rho)
-            while len(props) < 6 and v < target:
-                props.append(v)
-                v *= 1 + 1.8 * rho
+            props = self._steps(a, rho, target, 6)
             if target < end:
                 props += [target * 1.02, target * 1.08]
             return props or [0.5 * (a + target)]
-        props, v = [], a * (1 + 0.9 * rho)
-        while len(props) < 12 and v < end:
-            props.append(v)
-            v *= 1 + 1.8 * rho
+        props = self._steps(a, rho, end, 12)
         if len(props) < 12 and end == self.hi:
             props.append(self.hi)
         return props or [0.5 * (a + end)]
@@ -439,27 +443,35 @@ def _finish(s: _Search, model: TruckModel, with_mode: bool) -> CriticalSpeedResu
                                certified_stable_to=float(s.cover), **base)
 
 
-def _root_of_abscissa(system: LateralSystem, a: float, b: float) -> float:
+def _root_of_abscissa(system: LateralSystem, a: float, b: float, count: bool = False):
     """Brent's method for the crossing in ``[a, b]`` (stable at ``a``, unstable at ``b``).
 
     The root of the spectral abscissa itself when ``alpha(a) < 0``; of ``alpha - tol``
-    when ``a`` is stable only within the rounding tolerance.
+    when ``a`` is stable only within the rounding tolerance.  With ``count``, returns
+    ``(root, eigenvalue problems solved)``.
     """
-    shift = system.abscissa(a)[0] >= 0
+    calls = [0]
+
+    def alpha(v):
+        calls[0] += 1
+        return system.abscissa(v)
+
+    shift = alpha(a)[0] >= 0
     if shift:
         # ``a`` sits on the crossing within rounding: step down to a strictly stable
         # point so that the root found is alpha = 0 itself, as on every other path
         for k in range(10, 2, -1):
             a2 = a * (1 - 10.0 ** -k)
-            if system.abscissa(a2)[0] < 0:
+            if alpha(a2)[0] < 0:
                 a, shift = a2, False
                 break
 
     def f(v):
-        x, t = system.abscissa(v)
+        x, t = alpha(v)
         return x - t if shift else x
 
-    return brentq(f, a, b, xtol=1e-12 * b, rtol=4 * np.finfo(float).eps, maxiter=200)
+    root = brentq(f, a, b, xtol=1e-12 * b, rtol=4 * np.finfo(float).eps, maxiter=200)
+    return (root, calls[0]) if count else root
 
 
 # =========================================================================== the fast search
