@@ -67,6 +67,27 @@ def dask_executor(workers: int | None = None, scheduler: str | None = None):
         return
     if not workers or workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers!r}")
-    with LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    import dask
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": _worker_environ()}), \
+            LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                         dashboard_address=None) as cluster, Client(cluster) as client:
         yield DaskExecutor(client)
+
+
+def _worker_environ() -> dict:
+    """Dask's environment for new worker processes, without ``MALLOC_TRIM_THRESHOLD_``.
+
+    Setting that variable switches off glibc's adaptive mmap threshold, so every
+    array above 128 kB is mapped afresh and page-faulted on first touch.  The
+    certified ``V_cr`` search works on arrays of a few MB in lock-step batches: with
+    Dask's default, such operations ran 3.5x slower in a worker than in a plain
+    process, and a whole certified study 1.7x slower.  Studies hold little data, so
+    returning memory to the OS early buys nothing here.  Workers of an existing
+    cluster (``--scheduler``) keep their own settings.
+    """
+    import dask
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
