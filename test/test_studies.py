@@ -1,5 +1,6 @@
 """Studies: stability maps, uncertainty (YAML, Sobol), resume, a real local Dask cluster."""
 import json
+import os
 
 import matplotlib
 
@@ -150,6 +151,11 @@ def test_local_dask_cluster_gives_the_in_process_result():
         assert ex.workers == 2
         res = run_study(spec, rows, chunk_size=8, executor=ex)
         m = stability_map("K_px", [3e5, 3e6], "conicity", [0.1, 0.3], executor=ex, chunk_size=2)
+        # workers keep glibc's adaptive mmap threshold (no MALLOC_TRIM_THRESHOLD_), and one BLAS thread
+        env = ex.client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_",
+                                                                     "OPENBLAS_NUM_THREADS")})
+    assert len(env) == 2
+    assert all(e == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"} for e in env.values())
     assert np.array_equal(res.critical_speed, ref.critical_speed, equal_nan=True)
     assert np.isfinite(m.critical_speed).all() and set(STATUS.values()) >= set(res.status_names())
 
