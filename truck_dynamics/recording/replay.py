@@ -14,9 +14,11 @@ recorded topics, keeping the recorded spacing of the log times (divided by ``rat
   when it cannot be parsed): reliable, volatile, keep-last 10. Deadline, lifespan and
   liveliness are not replayed.
 * Before the first message the player waits (at most ``wait_for_subscribers``, default
-  2 s) for subscribers to match: once the first subscription matched, 0.3 s more for
-  the others, or until every topic has one. Nobody listening is not an error; the
-  file is then played to nobody, in real time.
+  2 s) for subscribers to match, then 0.3 s more from the first match: for the other
+  subscribers, and for the subscribers' own side of the match (DDS discovery is not
+  symmetric; a reliable subscriber that has not yet matched the player drops what it
+  is sent). Nobody listening is not an error; the file is then played to nobody, in
+  real time.
 * ``start``/``duration`` select a window in seconds from the first message; ``loop``
   plays the window again and again; ``topics`` selects topics.
 * ``clock=True`` publishes ``/clock`` (``rosgraph_msgs/Clock``, the recorded log time)
@@ -58,7 +60,9 @@ __all__ = ["ReplayStats", "replay", "replay_cli", "qos_from_metadata", "CLOCK_TO
 
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-#: Extra wait for further subscribers once the first one matched [s].
+#: Wait once the first subscription matched [s]: for further subscribers, and for the
+#: subscribers' side of the match (a reader that has not matched the writer yet drops
+#: its messages; this lost the first message of a replay in CI).
 SETTLE_AFTER_FIRST_MATCH = 0.3
 
 #: ``progress(recorded_seconds_played, window_seconds, messages_published)``
@@ -403,14 +407,13 @@ def replay(path, *, rate: float = 1.0, loop: bool = False, start: float = 0.0,
         first_match = None
         while time.monotonic() < deadline:
             check_stop()
-            matched = [p.get_subscription_count() > 0 for p in all_pubs]
-            if all(matched):
+            # The publisher's side of a match comes first; the subscriber may not have
+            # matched this publisher yet and would drop the first messages. So the settle
+            # time runs out even when every topic already has a subscriber.
+            if first_match is None and any(p.get_subscription_count() > 0 for p in all_pubs):
+                first_match = time.monotonic()
+            if first_match is not None and time.monotonic() - first_match >= SETTLE_AFTER_FIRST_MATCH:
                 break
-            if any(matched):
-                if first_match is None:
-                    first_match = time.monotonic()
-                elif time.monotonic() - first_match >= SETTLE_AFTER_FIRST_MATCH:
-                    break
             time.sleep(0.02)
         subscribers = {t: p.get_subscription_count() for t, p in pubs.items()}
         if clock_pub is not None:
