@@ -532,16 +532,23 @@ def eigen_derivatives(system: LateralSystem, speeds, vectors: bool = False):
         if info != 0:
             raise np.linalg.LinAlgError(f"dgeev failed at V={V[j]!r} (info={info})")
     lam = wr + 1j * wi
-    X = vr.astype(complex)
-    r, p = np.nonzero(wi > 0)
-    X[r, :, p] = vr[r, :, p] + 1j * vr[r, :, p + 1]
-    X[r, :, p + 1] = vr[r, :, p] - 1j * vr[r, :, p + 1]
-    Y = np.linalg.inv(X)
+    # In the real basis ``vr`` (a pair's real and imaginary parts), with ``W = vr^-1``
+    # and ``G = W A'(V) vr``: ``y^H A' x`` is ``G_pp`` for a real eigenvalue and
+    # ``(G_pp + G_qq) / 2 +- i (G_pq - G_qp) / 2`` for a pair ``(p, q = p + 1)``.
+    # (A real inverse and real products: about a quarter of the complex ones.)
+    W = np.linalg.inv(vr)
     D = system.mG - system.mC1 / (V * V)[:, None, None]
-    dlam = np.einsum("kij,kjl,kli->ki", Y[:, :, k:], D, X[:, k:, :])
+    G = (W[:, :, k:] @ D) @ vr[:, k:, :]
+    dlam = np.diagonal(G, axis1=1, axis2=2).astype(complex)
+    r, p = np.nonzero(wi > 0)
+    re, im = 0.5 * (G[r, p, p] + G[r, p + 1, p + 1]), 0.5 * (G[r, p, p + 1] - G[r, p + 1, p])
+    dlam[r, p], dlam[r, p + 1] = re + 1j * im, re - 1j * im
     if vectors:
-        return lam, dlam, lam.real.max(axis=1), tolerance(A), X
-    return lam, dlam, lam.real.max(axis=1), tolerance(A)
+        X = vr.astype(complex)
+        X[r, :, p] = vr[r, :, p] + 1j * vr[r, :, p + 1]
+        X[r, :, p + 1] = vr[r, :, p] - 1j * vr[r, :, p + 1]
+        return lam, dlam, wr.max(axis=1), tolerance(A), X
+    return lam, dlam, wr.max(axis=1), tolerance(A)
 
 
 # =========================================================================== exact Hopf speeds
